@@ -1,0 +1,220 @@
+"""The reference archive: labelled clips' points in one versioned JSON file.
+
+The format is documented in docs/archive-format.md.
+
+This module reads dataset folders and archive files and runs the parallel build; the points
+themselves come from :mod:`mocap_stream.clips`, the scores from :mod:`mocap_stream.evaluate`.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import sys
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .clips import bvh_features
+from .errors import ArchiveError, MocapError
+from .features import FeatureParams
+
+FORMAT = "mocap-stream-archive"
+VERSION = 1
+CLIP_FIELDS = (
+    "id", "category", "source", "sha256", "license", "layout", "n_frames", "fs_hz",
+    "lead_in_frames", "trim", "n_samples", "height", "q_I", "q_C",
+)  # fmt: skip
+
+
+def default_archive_path() -> Path:
+    """The archive shipped with the package (built from the shared reference clips)."""
+    return Path(str(files("mocap_stream") / "data" / "reference_archive.json"))
+
+
+@dataclass(frozen=True)
+class DatasetClip:
+    """One labelled clip of a dataset folder: ``source`` relative to the folder."""
+
+    source: str
+    category: str
+    license: str | None
+
+
+def dataset_clips(root: Path) -> list[DatasetClip]:
+    """The labelled clips of ``root``: its MANIFEST.tsv (``path``, ``category`` columns, optional
+    ``license``) if there is one, else every ``<category>/**/*.bvh``. Sorted by source."""
+    manifest = root / "MANIFEST.tsv"
+    if manifest.is_file():
+        with manifest.open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle, delimiter="\t")
+            missing = {"path", "category"} - set(reader.fieldnames or ())
+            if missing:
+                raise ArchiveError(f"{manifest}:1: header lacks column(s) {sorted(missing)}")
+            clips = []
+            for line, row in enumerate(reader, start=2):
+                if not row["path"] or not row["category"]:
+                    raise ArchiveError(f"{manifest}:{line}: empty path or category")
+                clips.append(DatasetClip(row["path"], row["category"], row.get("license") or None))
+    elif root.is_dir():
+        clips = [
+            DatasetClip(path.relative_to(root).as_posix(), path.relative_to(root).parts[0], None)
+            for path in root.glob("*/**/*.bvh")
+        ]
+    else:
+        raise ArchiveError(f"{root}: not a folder")
+    if not clips:
+        raise ArchiveError(
+            f"{root}: no labelled BVH clips (sub-folders per category, or MANIFEST.tsv)"
+        )
+    return sorted(clips, key=lambda clip: clip.source)
+
+
+def clip_record(root: Path, clip: DatasetClip, params: FeatureParams) -> dict[str, Any]:
+    """One archive entry (see :data:`CLIP_FIELDS`); raises MocapError for a clip that fails."""
+    path = root / clip.source
+    features = bvh_features(path, params)
+    point = features.point
+    return {
+        "id": clip.source.removesuffix(".bvh"),
+        "category": clip.category,
+        "source": clip.source,
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "license": clip.license,
+        "layout": features.layout,
+        "n_frames": features.n_frames,
+        "fs_hz": point.fs_hz,
+        "lead_in_frames": point.lead_in_frames,
+        "trim": list(point.trim) if point.trim is not None else None,
+        "n_samples": point.n_samples,
+        "height": point.height,
+        "q_I": point.q_I,
+        "q_C": point.q_C,
+    }
+
+
+def _record_or_error(root: Path, clip: DatasetClip, params: FeatureParams) -> dict[str, Any]:
+    try:
+        return clip_record(root, clip, params)
+    except MocapError as exc:
+        return {"source": clip.source, "error": str(exc)}
+
+
+def build_archive(
+    root: Path,
+    params: FeatureParams,
+    *,
+    notice: str = "",
+    jobs: int | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> dict[str, Any]:
+    """Compute every clip's point, ``jobs`` processes at once (default: one per core).
+
+    Clips that fail go to the archive's ``failed`` list with their error; the rest still land.
+    ``progress(done, total, source)`` is called as each clip finishes.
+    """
+    clips = dataset_clips(root)
+    jobs = jobs or os.cpu_count() or 1
+    results: dict[str, dict[str, Any]] = {}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_record_or_error, root, clip, params): clip for clip in clips}
+        for done, future in enumerate(as_completed(futures), start=1):
+            clip = futures[future]
+            results[clip.source] = future.result()
+            if progress is not None:
+                progress(done, len(clips), clip.source)
+    ordered = [results[clip.source] for clip in clips]
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "params": params.as_dict(),
+        "dataset": root.resolve().name,
+        "attribution": notice,
+        "clips": [r for r in ordered if "error" not in r],
+        "failed": [r for r in ordered if "error" in r],
+    }
+
+
+def progress_bar(done: int, total: int, source: str, *, width: int = 30) -> None:
+    """Draw a one-line progress bar on stderr."""
+    filled = width * done // total
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {source[:40]:<40}")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def write_archive(archive: dict[str, Any], path: Path) -> None:
+    """Write ``archive`` as indented JSON (floats round-trip exactly)."""
+    path.write_text(json.dumps(archive, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class Archive:
+    """A loaded archive.
+
+    Attributes
+    ----------
+    path : Path
+    params : FeatureParams
+        The feature parameters every point was computed with.
+    clips : list of dict
+        Entries with :data:`CLIP_FIELDS`.
+    data : dict
+        The whole file.
+    """
+
+    path: Path
+    params: FeatureParams
+    clips: list[dict[str, Any]]
+    data: dict[str, Any]
+
+    @property
+    def points(self) -> np.ndarray:
+        """(q_I, q_C) of every clip, shape (n_clips, 2)."""
+        return np.array([[c["q_I"], c["q_C"]] for c in self.clips], dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def labels(self) -> np.ndarray:
+        """Category of every clip, shape (n_clips,)."""
+        return np.array([c["category"] for c in self.clips])
+
+
+def load_archive(path: Path) -> Archive:
+    """Read and check an archive file; errors name the file and the field."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ArchiveError(f"{path}: cannot read archive: {exc.strerror}") from exc
+    except json.JSONDecodeError as exc:
+        raise ArchiveError(f"{path}:{exc.lineno}: archive is not valid JSON: {exc.msg}") from exc
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ArchiveError(f"{path}: field 'format' must be {FORMAT!r}")
+    if data.get("version") != VERSION:
+        raise ArchiveError(
+            f"{path}: field 'version' is {data.get('version')!r}; this reader reads {VERSION}"
+        )
+    try:
+        params = FeatureParams(**data["params"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ArchiveError(f"{path}: field 'params' is invalid: {exc}") from exc
+    clips = data.get("clips")
+    if not isinstance(clips, list):
+        raise ArchiveError(f"{path}: field 'clips' must be a list")
+    for i, clip in enumerate(clips):
+        missing = [f for f in CLIP_FIELDS if not isinstance(clip, dict) or f not in clip]
+        if missing:
+            raise ArchiveError(f"{path}: clips[{i}] lacks field(s) {missing}")
+        for field in ("q_I", "q_C"):
+            if not isinstance(clip[field], int | float):
+                raise ArchiveError(
+                    f"{path}: clips[{i}].{field} must be a number, got {clip[field]!r}"
+                )
+    return Archive(path, params, clips, data)

@@ -1,0 +1,381 @@
+"""BVH text -> :class:`Bvh` (hierarchy and motion table). Pure: no files except in :func:`read_bvh`.
+
+Shapes
+------
+n_joints
+    ROOT and JOINT nodes plus End Sites, in file order (parents before children).
+    An End Site is named ``"<parent>/End"``.
+n_channels
+    Floats per motion line, the sum of all CHANNELS counts.
+
+Every problem raises :class:`~mocap_stream.errors.BvhError` naming the source and the 1-based line.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BvhError
+
+CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+_CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
+
+
+@dataclass(frozen=True, eq=False)
+class Bvh:
+    """A parsed BVH file.
+
+    Attributes
+    ----------
+    joint_names : tuple of str, (n_joints,)
+    parents : ndarray of int, (n_joints,)
+        Index of each joint's parent, -1 for a ROOT.
+    offsets : ndarray of float64, (n_joints, 3)
+        OFFSET of each joint in the file's length unit.
+    channels : tuple of tuple of str, (n_joints,)
+        Each joint's channel names in file order (canonical spelling, e.g. ``"Zrotation"``).
+    channel_start : ndarray of int, (n_joints,)
+        Column of each joint's first channel in :attr:`motion`.
+    motion : ndarray of float64, (n_frames, n_channels)
+        Channel values; rotations in degrees, positions in the file's length unit.
+    frame_time_s : float
+        Seconds between frames (``Frame Time:``), never rounded.
+    """
+
+    joint_names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    channel_start: np.ndarray
+    motion: np.ndarray
+    frame_time_s: float
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.motion.shape[0])
+
+    @property
+    def frame_rate_hz(self) -> float:
+        return 1.0 / self.frame_time_s
+
+
+class _Tokens:
+    """Whitespace tokens of the hierarchy, each with its 1-based line number."""
+
+    def __init__(self, lines: list[str], source: str) -> None:
+        self.source = source
+        self.items: list[tuple[str, int]] = []
+        self.motion_line = 0  # 1-based line of the MOTION keyword, 0 until found
+        for number, line in enumerate(lines, start=1):
+            words = line.split()
+            if words[:1] == ["MOTION"]:
+                self.motion_line = number
+                break
+            self.items.extend((word, number) for word in words)
+        self.pos = 0
+        self.last_line = self.items[-1][1] if self.items else 1
+
+    def error(self, message: str, line: int | None = None) -> BvhError:
+        return BvhError(message, source=self.source, line=line or self.here())
+
+    def here(self) -> int:
+        return self.items[self.pos][1] if self.pos < len(self.items) else self.last_line
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.pos >= len(self.items):
+            raise self.error(f"the hierarchy ends where {what} was expected")
+        item = self.items[self.pos]
+        self.pos += 1
+        return item
+
+    def expect(self, word: str) -> int:
+        token, line = self.next(repr(word))
+        if token != word:
+            raise self.error(f"expected {word!r}, found {token!r}", line)
+        return line
+
+    def number(self, what: str) -> float:
+        token, line = self.next(what)
+        try:
+            value = float(token)
+        except ValueError:
+            raise self.error(f"{what} {token!r} is not a number", line) from None
+        if not math.isfinite(value):
+            raise self.error(f"{what} {token!r} is not finite", line)
+        return value
+
+
+@dataclass
+class _Node:
+    name: str
+    parent: int
+    offset: tuple[float, float, float]
+    channels: tuple[str, ...]
+
+
+def parse_bvh(text: str, *, source: str = "<string>") -> Bvh:
+    """Parse BVH text.
+
+    Parameters
+    ----------
+    text : str
+        The whole file; LF or CRLF line ends, spaces or tabs.
+    source : str
+        Name used in error messages (the file path).
+
+    Returns
+    -------
+    Bvh
+
+    Raises
+    ------
+    BvhError
+        For any text that is not a complete, consistent BVH file.
+    """
+    lines = text.splitlines()
+    tokens = _Tokens(lines, source)
+    nodes = _parse_hierarchy(tokens)
+    if not tokens.motion_line:
+        raise tokens.error("no MOTION section after the hierarchy")
+    n_frames, frame_time_s, first_data_line = _parse_motion_header(lines, tokens)
+    n_channels = sum(len(node.channels) for node in nodes)
+    if n_channels == 0:
+        raise BvhError("the hierarchy declares no channels", source=source, line=tokens.motion_line)
+    motion = _parse_motion(lines, first_data_line, n_frames, n_channels, source)
+    starts = np.cumsum([0] + [len(node.channels) for node in nodes[:-1]])
+    return Bvh(
+        joint_names=tuple(node.name for node in nodes),
+        parents=np.array([node.parent for node in nodes], dtype=np.intp),
+        offsets=np.array([node.offset for node in nodes], dtype=np.float64).reshape(-1, 3),
+        channels=tuple(node.channels for node in nodes),
+        channel_start=starts.astype(np.intp),
+        motion=motion,
+        frame_time_s=frame_time_s,
+    )
+
+
+def read_bvh(path: str | Path) -> Bvh:
+    """Read and parse a BVH file; errors name ``path``. See :func:`parse_bvh`."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise BvhError(f"cannot read: {exc.strerror}", source=str(path), line=None) from exc
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        # Old exporters write Latin-1 joint names; every byte decodes, numbers are ASCII anyway.
+        text = raw.decode("latin-1")
+    return parse_bvh(text, source=str(path))
+
+
+def _parse_hierarchy(tokens: _Tokens) -> list[_Node]:
+    tokens.expect("HIERARCHY")
+    nodes: list[_Node] = []
+    names: set[str] = set()
+    open_nodes: list[tuple[int, int]] = []  # (node index, line of its '{')
+    while tokens.pos < len(tokens.items):
+        word, line = tokens.next("a joint")
+        if word in ("ROOT", "JOINT"):
+            if (word == "ROOT") != (not open_nodes):
+                rule = "ROOT must be at top level" if open_nodes else "JOINT must be inside a ROOT"
+                raise tokens.error(rule, line)
+            name = _joint_name(tokens, line)
+            parent = open_nodes[-1][0] if open_nodes else -1
+            brace_line = tokens.expect("{")
+            offset, channels = _joint_body(tokens, with_channels=True)
+        elif word == "End":
+            if not open_nodes:
+                raise tokens.error("End Site must be inside a joint", line)
+            tokens.expect("Site")
+            parent = open_nodes[-1][0]
+            name = f"{nodes[parent].name}/End"
+            brace_line = tokens.expect("{")
+            offset, channels = _joint_body(tokens, with_channels=False)
+        elif word == "}":
+            if not open_nodes:
+                raise tokens.error("unbalanced braces: '}' closes nothing", line)
+            open_nodes.pop()
+            continue
+        else:
+            raise tokens.error(f"expected ROOT, JOINT, End Site or '}}', found {word!r}", line)
+        if name in names:
+            raise tokens.error(f"duplicate joint name {name!r}", line)
+        names.add(name)
+        nodes.append(_Node(name, parent, offset, channels))
+        if word == "End":
+            tokens.expect("}")
+        else:
+            open_nodes.append((len(nodes) - 1, brace_line))
+    if open_nodes:
+        index, brace_line = open_nodes[-1]
+        raise tokens.error(
+            f"unbalanced braces: {len(open_nodes)} still open at MOTION "
+            f"(innermost {nodes[index].name!r}, opened at line {brace_line})",
+            tokens.motion_line or tokens.last_line,
+        )
+    if not nodes:
+        raise tokens.error("the hierarchy has no ROOT")
+    return nodes
+
+
+def _joint_name(tokens: _Tokens, keyword_line: int) -> str:
+    """The rest of the keyword's line up to '{': joint names may contain spaces or ':'."""
+    words = []
+    while (
+        tokens.pos < len(tokens.items)
+        and tokens.items[tokens.pos][1] == keyword_line
+        and tokens.items[tokens.pos][0] != "{"
+    ):
+        words.append(tokens.items[tokens.pos][0])
+        tokens.pos += 1
+    if not words:
+        raise tokens.error("joint without a name", keyword_line)
+    return " ".join(words)
+
+
+def _joint_body(
+    tokens: _Tokens, *, with_channels: bool
+) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+    """OFFSET and (for ROOT/JOINT) CHANNELS, in either order."""
+    offset: tuple[float, float, float] | None = None
+    channels: tuple[str, ...] | None = None if with_channels else ()
+    while offset is None or channels is None:
+        word, line = tokens.next("OFFSET or CHANNELS")
+        if word == "OFFSET" and offset is None:
+            offset = (
+                tokens.number("OFFSET x"),
+                tokens.number("OFFSET y"),
+                tokens.number("OFFSET z"),
+            )
+        elif word == "CHANNELS" and channels is None:
+            count_token, count_line = tokens.next("the channel count")
+            if not count_token.isdigit():
+                raise tokens.error(f"channel count {count_token!r} is not a whole number", line)
+            names = []
+            for _ in range(int(count_token)):
+                name, name_line = tokens.next("a channel name")
+                canonical = _CHANNEL_BY_LOWER.get(name.lower())
+                if canonical is None:
+                    raise tokens.error(
+                        f"unknown channel {name!r} (expected one of {', '.join(CHANNEL_NAMES)})",
+                        name_line,
+                    )
+                names.append(canonical)
+            if len(set(names)) != len(names):
+                raise tokens.error(f"repeated channel in CHANNELS {' '.join(names)}", count_line)
+            channels = tuple(names)
+        else:
+            expected = "OFFSET or CHANNELS" if with_channels else "OFFSET"
+            raise tokens.error(f"expected {expected}, found {word!r}", line)
+    return offset, channels
+
+
+def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float, int]:
+    """``Frames: N`` and ``Frame Time: t`` after MOTION; returns them and the first data line."""
+    source = tokens.source
+    number = tokens.motion_line
+    words = lines[number - 1].split()[1:]  # anything after MOTION on its line
+
+    def take(what: str) -> tuple[str, int]:
+        nonlocal number, words
+        while not words:
+            if number >= len(lines):
+                raise BvhError(
+                    f"the file ends where {what} was expected", source=source, line=number
+                )
+            number += 1
+            words = lines[number - 1].split()
+        return words.pop(0), number
+
+    word, line = take("'Frames:'")
+    if word != "Frames:":
+        raise BvhError(f"expected 'Frames:', found {word!r}", source=source, line=line)
+    count, line = take("the frame count")
+    if not count.isdigit():
+        raise BvhError(f"Frames: {count!r} is not a whole number", source=source, line=line)
+    for expected in ("Frame", "Time:"):
+        word, line = take(repr(expected))
+        if word != expected:
+            raise BvhError(f"expected {expected!r}, found {word!r}", source=source, line=line)
+    value, line = take("the frame time")
+    try:
+        frame_time_s = float(value)
+    except ValueError:
+        raise BvhError(f"Frame Time: {value!r} is not a number", source=source, line=line) from None
+    if not (math.isfinite(frame_time_s) and frame_time_s > 0):
+        raise BvhError(f"Frame Time: {value} must be > 0 seconds", source=source, line=line)
+    if words:
+        raise BvhError(f"unexpected {words[0]!r} after Frame Time", source=source, line=line)
+    return int(count), frame_time_s, line + 1
+
+
+def _parse_motion(
+    lines: list[str], first_line: int, n_frames: int, n_channels: int, source: str
+) -> np.ndarray:
+    """Motion table, shape (n_frames, n_channels): numpy's C reader, else a line scan."""
+    data_lines = lines[first_line - 1 :]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. "input contained no data": let the scan say why
+            table = np.loadtxt(data_lines, dtype=np.float64, ndmin=2, comments=None)
+    except (ValueError, UserWarning):
+        table = None
+    if table is not None and table.shape == (n_frames, n_channels) and np.isfinite(table).all():
+        return table
+    return _scan_motion(data_lines, first_line, n_frames, n_channels, source)
+
+
+def _scan_motion(
+    data_lines: list[str], first_line: int, n_frames: int, n_channels: int, source: str
+) -> np.ndarray:
+    """Line-by-line motion reader: slow, but names the exact line of any problem."""
+    rows: list[list[float]] = []
+    last_line = first_line - 1
+    for number, line in enumerate(data_lines, start=first_line):
+        words = line.split()
+        if not words:
+            continue
+        last_line = number
+        if len(rows) == n_frames:
+            raise BvhError(
+                f"more motion lines than 'Frames: {n_frames}'", source=source, line=number
+            )
+        if len(words) != n_channels:
+            raise BvhError(
+                f"motion line has {len(words)} values; the hierarchy declares {n_channels}",
+                source=source,
+                line=number,
+            )
+        try:
+            row = [float(word) for word in words]
+        except ValueError:
+            bad = next(word for word in words if not _is_float(word))
+            raise BvhError(
+                f"motion value {bad!r} is not a number", source=source, line=number
+            ) from None
+        if not all(math.isfinite(value) for value in row):
+            bad = next(
+                word for word, value in zip(words, row, strict=True) if not math.isfinite(value)
+            )
+            raise BvhError(f"motion value {bad!r} is not finite", source=source, line=number)
+        rows.append(row)
+    if len(rows) != n_frames:
+        raise BvhError(
+            f"'Frames: {n_frames}' but the motion block has {len(rows)} lines (truncated file?)",
+            source=source,
+            line=last_line,
+        )
+    return np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
+
+
+def _is_float(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True

@@ -1,0 +1,73 @@
+"""A BVH file -> its whole-clip point: reads the file, then calls the pure steps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .bvh import read_bvh
+from .errors import FeatureError
+from .features import ClipPoint, FeatureParams, clip_point
+from .kinematics import forward_kinematics
+from .skeleton import PELVIS, map_roles
+
+
+@dataclass(frozen=True)
+class ClipFeatures:
+    """A file's point and what a reader needs to trust it.
+
+    Attributes
+    ----------
+    path : str
+    layout : str
+        Skeleton layout that filled the roles.
+    n_frames : int
+        Frames in the file.
+    point : ClipPoint
+    """
+
+    path: str
+    layout: str
+    n_frames: int
+    point: ClipPoint
+
+    def as_dict(self) -> dict[str, object]:
+        """The JSON record of ``mocap-stream features --json``."""
+        p = self.point
+        return {
+            "path": self.path,
+            "q_I": p.q_I,
+            "q_C": p.q_C,
+            "fs_hz": p.fs_hz,
+            "n_frames": self.n_frames,
+            "trim": list(p.trim) if p.trim is not None else None,
+            "height": p.height,
+            "lead_in_frames": p.lead_in_frames,
+            "n_samples": p.n_samples,
+            "layout": self.layout,
+        }
+
+
+def bvh_features(
+    path: str | Path, params: FeatureParams, *, joint_map: dict[str, str] | None = None
+) -> ClipFeatures:
+    """Read ``path`` and compute its whole-clip point with ``params``.
+
+    Raises
+    ------
+    BvhError, SkeletonError, FeatureError
+        Each message starts with the path.
+    """
+    bvh = read_bvh(path)
+    roles = map_roles(bvh.joint_names, joint_map=joint_map, source=str(path))
+    positions, rotations = forward_kinematics(bvh)
+    try:
+        point = clip_point(
+            positions[:, roles.indices],
+            dt_s=bvh.frame_time_s,
+            pelvis_rotation=rotations[:, roles.indices[PELVIS]],
+            **params.as_dict(),  # type: ignore[arg-type]
+        )
+    except FeatureError as exc:
+        raise FeatureError(f"{path}: {exc}") from exc
+    return ClipFeatures(str(path), roles.layout, bvh.n_frames, point)

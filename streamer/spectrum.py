@@ -1,0 +1,89 @@
+"""Speed signal -> one-sided PSD -> intensity q_I and complexity q_C (METHOD.md). Pure numpy.
+
+Shapes: speed ``(n_samples,)`` in body heights per second; psd and freqs ``(n_fft // 2 + 1,)``,
+psd in (body heights / s)^2 per Hz, freqs in Hz. The window ends at the newest sample: on a live
+stream the spectrum is causal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import FeatureError
+
+N_FFT_MIN = 2048
+
+
+def fft_length(n_samples: int, *, n_fft_min: int = N_FFT_MIN) -> int:
+    """Smallest power of two that is >= ``n_samples`` and >= ``n_fft_min``."""
+    if n_samples < 1:
+        raise ValueError(f"{n_samples=} must be >= 1")
+    return 1 << (max(n_samples, n_fft_min) - 1).bit_length()
+
+
+class SpeedSpectrum:
+    """Hann-windowed, zero-padded periodogram of a fixed-length speed signal.
+
+    Parameters
+    ----------
+    n_samples : int
+        Length N of the speed signals, >= 3 (a Hann window of 2 samples is all zeros).
+    dt_s : float
+        Sample interval in seconds.
+    n_fft_min : int
+        Padding floor; the FFT length is :func:`fft_length` of ``n_samples``.
+    """
+
+    def __init__(self, n_samples: int, dt_s: float, *, n_fft_min: int = N_FFT_MIN) -> None:
+        if n_samples < 3:
+            raise FeatureError(f"{n_samples=} speed samples; the spectrum needs at least 3")
+        if not (np.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"{dt_s=} must be a finite number of seconds > 0")
+        self.n_samples = n_samples
+        self.dt_s = float(dt_s)
+        self.n_fft = fft_length(n_samples, n_fft_min=n_fft_min)
+        self.window = np.hanning(n_samples)
+        self._scale = np.full(self.n_fft // 2 + 1, 2.0 * self.dt_s / np.sum(self.window**2))
+        self._scale[[0, -1]] /= 2.0  # DC and Nyquist appear once in a one-sided spectrum
+
+    @property
+    def df_hz(self) -> float:
+        """Frequency resolution 1 / (n_fft dt), Hz."""
+        return 1.0 / (self.n_fft * self.dt_s)
+
+    @property
+    def freqs_hz(self) -> np.ndarray:
+        """Bin frequencies f_m = (m - 1) df, Hz, shape (n_fft // 2 + 1,)."""
+        return np.arange(self.n_fft // 2 + 1) * self.df_hz
+
+    def psd(self, speed: np.ndarray) -> np.ndarray:
+        """One-sided PSD P(m) of ``speed`` (n_samples,), shape (n_fft // 2 + 1,)."""
+        if speed.shape != (self.n_samples,):
+            raise ValueError(f"speed has shape {speed.shape}, expected ({self.n_samples},)")
+        spectrum = np.fft.rfft(speed * self.window, n=self.n_fft)
+        return self._scale * (spectrum.real**2 + spectrum.imag**2)
+
+
+def intensity(psd: np.ndarray, freqs_hz: np.ndarray, *, k1: float = 2.0) -> float:
+    """q_I = ln(sum_m P(m) f_m^k1 df), with 0^0 = 1. Arrays of shape (n_bins,)."""
+    df_hz = freqs_hz[1] - freqs_hz[0]
+    return _log_positive(np.sum(psd * freqs_hz**k1) * df_hz, "intensity")
+
+
+def complexity(psd: np.ndarray, freqs_hz: np.ndarray, *, k2: float = 1.0) -> float:
+    """q_C = ln(sum_{m=2}^{n_bins-1} |c2| / (1 + c1^2)^(3/2) f_m^k2 df), 1-based m.
+
+    c1 and c2 are the central first and second differences of P over frequency: the curvature
+    of the spectrum's graph, weighted by frequency. Arrays of shape (n_bins,).
+    """
+    df_hz = freqs_hz[1] - freqs_hz[0]
+    c1 = (psd[2:] - psd[:-2]) / (2.0 * df_hz)
+    c2 = (psd[2:] - 2.0 * psd[1:-1] + psd[:-2]) / df_hz**2
+    curvature = np.abs(c2) / (1.0 + c1**2) ** 1.5
+    return _log_positive(np.sum(curvature * freqs_hz[1:-1] ** k2) * df_hz, "complexity")
+
+
+def _log_positive(total: float, what: str) -> float:
+    if not total > 0:
+        raise FeatureError(f"{what} sum is {total}: the speed has no power (nothing moves)")
+    return float(np.log(total))
