@@ -143,11 +143,13 @@ def build_archive(
 
 
 def progress_bar(done: int, total: int, source: str, *, width: int = 30) -> None:
-    """Draw a one-line progress bar on stderr."""
-    filled = width * done // total
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {source[:40]:<40}")
-    if done == total:
-        sys.stderr.write("\n")
+    """A redrawn bar on a terminal's stderr; elsewhere (logs, CI) a line at each quarter."""
+    if sys.stderr.isatty():
+        filled = width * done // total
+        bar = f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {source[:40]:<40}"
+        sys.stderr.write(f"\r{bar}" + ("\n" if done == total else ""))
+    elif done == total or (4 * done) // total != (4 * (done - 1)) // total:
+        sys.stderr.write(f"{done}/{total} clips ({source})\n")
     sys.stderr.flush()
 
 

@@ -57,15 +57,16 @@ def estimate_pelvis_rotation(positions: np.ndarray) -> np.ndarray:
     that is nearly constant (the spine bends), and a constant rotation leaves speeds unchanged.
     """
     x = positions[:, HIP_L] - positions[:, HIP_R]
-    up = positions[:, NECK] - positions[:, PELVIS]
-    y = up - np.sum(up * x, axis=1, keepdims=True) / np.sum(x * x, axis=1, keepdims=True) * x
     x_norm = np.linalg.norm(x, axis=1, keepdims=True)
+    if not np.all(x_norm > 0):
+        raise FeatureError("cannot estimate the pelvis rotation: the hips coincide")
+    x = x / x_norm
+    up = positions[:, NECK] - positions[:, PELVIS]
+    y = up - np.sum(up * x, axis=1, keepdims=True) * x
     y_norm = np.linalg.norm(y, axis=1, keepdims=True)
-    if not (np.all(x_norm > 0) and np.all(y_norm > 0)):
-        raise FeatureError(
-            "cannot estimate the pelvis rotation: hips coincide or the neck is on the hip line"
-        )
-    x, y = x / x_norm, y / y_norm
+    if not np.all(y_norm > 0):
+        raise FeatureError("cannot estimate the pelvis rotation: the neck is on the hip line")
+    y = y / y_norm
     return np.stack([x, y, np.cross(x, y)], axis=-1)
 
 

@@ -1,0 +1,34 @@
+"""Shared test plumbing: where the shared reference clips are, and the one timing knob."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+# Override with MOCAP_STREAM_DATA=/path/to/mocap (a folder holding MANIFEST.tsv).
+SHARED_MOCAP = Path(os.environ.get("MOCAP_STREAM_DATA", REPO.parent / "shared" / "mocap"))
+# Every test timeout derives from this; scale it on slow machines.
+TIMEOUT_S = 30.0 * float(os.environ.get("MOCAP_STREAM_TIMEOUT_FACTOR", "1"))
+
+
+def shared_clips() -> list[Path]:
+    """The shared BVH clips, or [] when the folder is absent (tests then skip or fail)."""
+    return sorted(SHARED_MOCAP.glob("*/*.bvh")) if SHARED_MOCAP.is_dir() else []
+
+
+def require_shared() -> Path:
+    """The shared clip folder; skip when absent, but fail in CI where it must be present."""
+    if (SHARED_MOCAP / "MANIFEST.tsv").is_file():
+        return SHARED_MOCAP
+    reason = f"shared reference clips not found at {SHARED_MOCAP} (set MOCAP_STREAM_DATA)"
+    if os.environ.get("CI") == "true":
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
+@pytest.fixture
+def shared_mocap() -> Path:
+    return require_shared()

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The project's one test command (README.md, .ci/run): install into .venv, lint, type-check, test.
+# Extra arguments go to pytest, e.g. `bash tests/run.sh -k spectrum`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -x .venv/bin/python ] || python3 -m venv .venv
+# strict editable mode links the mapped folders into build/, where mypy can follow them
+.venv/bin/python -m pip install --quiet --disable-pip-version-check \
+    --config-settings editable_mode=strict -e '.[test]'
+.venv/bin/ruff check .
+.venv/bin/ruff format --check .
+.venv/bin/mypy -p mocap_stream
+.venv/bin/python -m pytest "$@"

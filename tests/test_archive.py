@@ -1,0 +1,145 @@
+"""Building, writing, loading and scoring archives; the shipped archive rebuilt from the clips."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mocap_stream.archive import (
+    CLIP_FIELDS,
+    build_archive,
+    dataset_clips,
+    default_archive_path,
+    load_archive,
+    write_archive,
+)
+from mocap_stream.errors import ArchiveError
+from mocap_stream.features import FeatureParams
+
+from synthetic import bvh_text
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def make_dataset(root: Path) -> Path:
+    """Two categories of synthetic clips (slow and fast swings) and one damaged file."""
+    for category, freq in (("slow", 0.7), ("fast", 2.5)):
+        (root / category).mkdir(parents=True)
+        for seed in range(3):
+            text = bvh_text(freq_hz=freq, seed=seed, n_frames=200 + 20 * seed)
+            (root / category / f"clip{seed}.bvh").write_text(text)
+    (root / "fast" / "broken.bvh").write_text(bvh_text()[:3000])
+    return root
+
+
+def test_build_from_sub_folders(tmp_path: Path) -> None:
+    root = make_dataset(tmp_path / "data")
+    seen: list[int] = []
+    archive = build_archive(root, FeatureParams(), notice="made here", jobs=2,
+                            progress=lambda done, total, source: seen.append(done))  # fmt: skip
+    assert seen == list(range(1, 8))
+    assert [c["id"] for c in archive["clips"]] == [
+        "fast/clip0", "fast/clip1", "fast/clip2", "slow/clip0", "slow/clip1", "slow/clip2",
+    ]  # fmt: skip
+    assert archive["failed"][0]["source"] == "fast/broken.bvh"
+    assert "broken.bvh:" in archive["failed"][0]["error"]
+    assert archive["params"] == FeatureParams().as_dict() and archive["attribution"] == "made here"
+    assert all(set(c) == set(CLIP_FIELDS) for c in archive["clips"])
+    fast = [c["q_I"] for c in archive["clips"] if c["category"] == "fast"]
+    slow = [c["q_I"] for c in archive["clips"] if c["category"] == "slow"]
+    assert min(fast) > max(slow)  # faster swings, more intensity
+
+
+def test_write_load_round_trip(tmp_path: Path) -> None:
+    root = make_dataset(tmp_path / "data")
+    archive = build_archive(root, FeatureParams(k1=0, k2=0), jobs=1)
+    path = tmp_path / "a.json"
+    write_archive(archive, path)
+    loaded = load_archive(path)
+    assert loaded.data == archive
+    assert loaded.params == FeatureParams(k1=0, k2=0)
+    assert loaded.points.shape == (6, 2)
+    assert loaded.labels.tolist() == ["fast"] * 3 + ["slow"] * 3
+
+
+def test_manifest_labels_and_licenses(tmp_path: Path) -> None:
+    root = make_dataset(tmp_path / "data")
+    (root / "MANIFEST.tsv").write_text("path\tcategory\tlicense\nslow/clip0.bvh\tgentle\tMIT\n")
+    clips = dataset_clips(root)
+    assert [(c.source, c.category, c.license) for c in clips] == [
+        ("slow/clip0.bvh", "gentle", "MIT")
+    ]
+    (root / "MANIFEST.tsv").write_text("file\tcategory\n")
+    with pytest.raises(ArchiveError, match=r"MANIFEST\.tsv:1: header lacks column\(s\) \['path'\]"):
+        dataset_clips(root)
+
+
+def test_dataset_errors(tmp_path: Path) -> None:
+    with pytest.raises(ArchiveError, match="not a folder"):
+        dataset_clips(tmp_path / "nothing")
+    with pytest.raises(ArchiveError, match="no labelled BVH clips"):
+        dataset_clips(tmp_path)
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda a: a.update(format="other"), "field 'format' must be 'mocap-stream-archive'"),
+    (lambda a: a.update(version=99), "field 'version' is 99; this reader reads 1"),
+    (lambda a: a["params"].update(k1=-2), "field 'params' is invalid: k1=-2"),
+    (lambda a: a["clips"][0].pop("q_C"), r"clips\[0\] lacks field\(s\) \['q_C'\]"),
+    (lambda a: a["clips"][1].update(q_I="high"), r"clips\[1\]\.q_I must be a number, got 'high'"),
+])  # fmt: skip
+def test_load_names_the_bad_field(tmp_path: Path, edit: Any, match: str) -> None:
+    data = json.loads(default_archive_path().read_text())
+    edit(data)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ArchiveError, match=match):
+        load_archive(path)
+
+
+def test_load_reports_broken_json_line(tmp_path: Path) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text('{\n "format": \n}')
+    with pytest.raises(ArchiveError, match=r"bad\.json:3: archive is not valid JSON"):
+        load_archive(path)
+
+
+def test_shipped_archive_carries_attributions() -> None:
+    data = load_archive(default_archive_path()).data
+    assert "mocap.cs.cmu.edu" in data["attribution"] and "NSF EIA-0196217" in data["attribution"]
+    assert "CC BY-NC 4.0" in data["attribution"] and "arXiv:2306.08861" in data["attribution"]
+    assert "Perfume Dev Team" in data["attribution"]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal, floats to 1e-9 relative (another numpy build may round sums differently)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+def test_shipped_archive_rebuilds_from_the_shared_clips(shared_mocap: Path, tmp_path: Path) -> None:
+    shipped = load_archive(default_archive_path())
+    # The build names the dataset after its folder; a copy of shared/ may sit anywhere.
+    rebuilt = build_archive(
+        shared_mocap,
+        shipped.params,
+        notice=(REPO / "docs" / "reference-notice.txt").read_text(encoding="utf-8"),
+    )
+    rebuilt["dataset"] = shipped.data["dataset"]
+    assert len(rebuilt["clips"]) == 146 and rebuilt["failed"] == []
+    assert _same(rebuilt, shipped.data)
+
+
+def test_same_helper_detects_differences() -> None:
+    assert not _same({"a": 1.0}, {"a": 1.0 + 1e-6})
+    assert not _same([1, 2], [1, 2, 3])
+    assert not _same({"a": "x"}, {"a": "y"})
+    assert _same({"a": [1.0, "s"]}, {"a": [1.0 + 1e-12, "s"]})

@@ -1,0 +1,173 @@
+"""The BVH reader: hand-made texts, every damaged-file rule, and every shared clip."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mocap_stream.bvh import parse_bvh, read_bvh
+from mocap_stream.errors import BvhError, MocapError
+
+from conftest import require_shared, shared_clips
+from synthetic import bvh_text
+
+TWO_JOINTS = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+  JOINT mixamorig:Spine
+  {
+    OFFSET 1.5e1 0 0
+    CHANNELS 3 Zrotation Yrotation Xrotation
+    End Site
+    {
+      OFFSET 0 2 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 2 3 90 0 0 0 0 90
+1 2 3 0 0 0 0 0 0
+"""
+
+
+def test_parses_hierarchy_and_motion() -> None:
+    bvh = parse_bvh(TWO_JOINTS)
+    assert bvh.joint_names == ("Hips", "mixamorig:Spine", "mixamorig:Spine/End")
+    assert bvh.parents.tolist() == [-1, 0, 1]
+    np.testing.assert_array_equal(bvh.offsets[1], [15.0, 0.0, 0.0])
+    assert bvh.channels[2] == ()
+    assert bvh.channel_start.tolist() == [0, 6, 9]
+    assert bvh.motion.shape == (2, 9)
+    assert bvh.frame_time_s == 0.0333333
+    assert bvh.frame_rate_hz == pytest.approx(30.00003)
+
+
+def test_crlf_tabs_and_braces_on_the_keyword_line() -> None:
+    text = (
+        TWO_JOINTS.replace("\n", "\r\n")
+        .replace("  ", "\t")
+        .replace("ROOT Hips\r\n{", "ROOT Hips {")
+    )
+    bvh = parse_bvh(text)
+    np.testing.assert_array_equal(bvh.motion, parse_bvh(TWO_JOINTS).motion)
+
+
+def test_joint_names_may_contain_spaces() -> None:
+    bvh = parse_bvh(TWO_JOINTS.replace("JOINT mixamorig:Spine", "JOINT Upper Spine"))
+    assert bvh.joint_names[1] == "Upper Spine"
+
+
+def _error(text: str) -> BvhError:
+    with pytest.raises(BvhError) as info:
+        parse_bvh(text, source="clip.bvh")
+    assert isinstance(info.value, MocapError) and isinstance(info.value, ValueError)
+    return info.value
+
+
+@pytest.mark.parametrize(
+    ("change", "line", "message"),
+    [
+        (
+            lambda t: t.rsplit("\n", 2)[0] + "\n1 2 3 0 0\n",
+            20,
+            "has 5 values; the hierarchy declares 9",
+        ),
+        (lambda t: t.replace("1 2 3 90 0 0 0 0 90", "1 2 3 90 0 0 0 0"), 19, "has 8 values"),
+        (
+            lambda t: t.replace("1 2 3 90 0 0 0 0 90", "1 2 x 90 0 0 0 0 90"),
+            19,
+            "'x' is not a number",
+        ),
+        (
+            lambda t: t.replace("1 2 3 90 0 0 0 0 90", "1 2 nan 90 0 0 0 0 90"),
+            19,
+            "'nan' is not finite",
+        ),
+        (
+            lambda t: t.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0 1e999"),
+            20,
+            "'1e999' is not finite",
+        ),
+        (
+            lambda t: t.replace("Frames: 2", "Frames: 3"),
+            20,
+            "'Frames: 3' but the motion block has 2 lines",
+        ),
+        (lambda t: t.replace("Frames: 2", "Frames: 1"), 20, "more motion lines than 'Frames: 1'"),
+        (lambda t: t.rsplit("\n", 2)[0] + "\n", 19, "'Frames: 2' but the motion block has 1 lines"),
+        (lambda t: t.replace("    }\n  }\n}", "    }\n  }"), 15, "unbalanced braces: 1 still open"),
+        (lambda t: t.replace("  }\n}", "  }\n}\n}"), 16, "'}' closes nothing"),
+        (
+            lambda t: t.replace("OFFSET 1.5e1 0 0", "OFFSET 1.5e1 0 inf"),
+            8,
+            "OFFSET z 'inf' is not finite",
+        ),
+        (
+            lambda t: t.replace("CHANNELS 3 Zrotation", "CHANNELS 3 Wrotation"),
+            9,
+            "unknown channel 'Wrotation'",
+        ),
+        (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0"), 18, "must be > 0 seconds"),
+        (lambda t: t.replace("MOTION", "MOTIONS"), 16, "expected ROOT, JOINT, End Site"),
+        (
+            lambda t: t.replace("JOINT mixamorig:Spine", "JOINT Hips"),
+            6,
+            "duplicate joint name 'Hips'",
+        ),
+        (lambda t: t.split("MOTION")[0], 15, "no MOTION section"),
+        (lambda t: t.replace("HIERARCHY", "HIERARCHIE"), 1, "expected 'HIERARCHY'"),
+    ],
+)
+def test_damaged_text_names_source_and_line(change, line, message) -> None:  # type: ignore[no-untyped-def]
+    error = _error(change(TWO_JOINTS))
+    assert error.source == "clip.bvh"
+    assert error.line == line, str(error)
+    assert message in str(error)
+    assert str(error).startswith(f"clip.bvh:{line}: ")
+
+
+def test_truncated_file_mid_line() -> None:
+    text = TWO_JOINTS[: TWO_JOINTS.rindex("0 0 0 0 0")]  # cut inside the last motion line
+    error = _error(text)
+    assert error.line == 20 and "has 4 values" in str(error)
+
+
+def test_read_bvh_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "bad.bvh"
+    path.write_text(TWO_JOINTS.replace("Frames: 2", "Frames: two"))
+    with pytest.raises(BvhError, match=r"bad\.bvh:17: Frames: 'two' is not a whole number"):
+        read_bvh(path)
+    with pytest.raises(BvhError, match=r"missing\.bvh: cannot read"):
+        read_bvh(tmp_path / "missing.bvh")
+
+
+def test_synthetic_round_trip() -> None:
+    bvh = parse_bvh(bvh_text(n_frames=50))
+    assert bvh.n_frames == 50
+    assert bvh.motion.shape[1] == sum(len(c) for c in bvh.channels)
+
+
+def _manifest() -> dict[str, dict[str, str]]:
+    root = require_shared()
+    with (root / "MANIFEST.tsv").open(newline="", encoding="utf-8") as handle:
+        return {row["path"]: row for row in csv.DictReader(handle, delimiter="\t")}
+
+
+@pytest.mark.parametrize(
+    "path", shared_clips() or [None], ids=lambda p: p and f"{p.parent.name}/{p.name}"
+)
+def test_reads_every_shared_clip(path: Path | None) -> None:
+    row = _manifest()[f"{path.parent.name}/{path.name}"] if path else {}
+    assert path is not None
+    bvh = read_bvh(path)
+    assert bvh.n_frames == int(row["frames"])
+    assert bvh.motion.shape[1] == int(row["channels"])
+    assert sum(1 for c in bvh.channels if c) == int(row["joints"])
+    assert bvh.frame_time_s == float(row["frame_time"])
+    assert np.isfinite(bvh.motion).all()
