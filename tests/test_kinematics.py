@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mocap_stream.bvh import parse_bvh
-from mocap_stream.kinematics import axis_rotation, forward_kinematics
+from mocap_stream.kinematics import forward_kinematics
 
 from test_bvh import TWO_JOINTS
 
@@ -37,13 +37,31 @@ def test_rotation_channels_compose_in_listed_order() -> None:
     np.testing.assert_allclose(positions[0, 1], [0, 15, 0], atol=1e-12)
 
 
-def test_axis_rotation_is_right_handed() -> None:
-    r = axis_rotation("Z", np.array([90.0]))[0]
-    np.testing.assert_allclose(r @ [1, 0, 0], [0, 1, 0], atol=1e-15)
-    r = axis_rotation("X", np.array([90.0]))[0]
-    np.testing.assert_allclose(r @ [0, 1, 0], [0, 0, 1], atol=1e-15)
-    r = axis_rotation("Y", np.array([90.0]))[0]
-    np.testing.assert_allclose(r @ [0, 0, 1], [1, 0, 0], atol=1e-15)
+ONE_AXIS = """HIERARCHY
+ROOT A
+{
+  OFFSET 0 0 0
+  CHANNELS 1 %srotation
+  End Site
+  {
+    OFFSET %s
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.1
+90
+"""
+
+
+@pytest.mark.parametrize(
+    ("axis", "offset", "expected"),
+    [("X", "0 1 0", [0, 0, 1]), ("Y", "0 0 1", [1, 0, 0]), ("Z", "1 0 0", [0, 1, 0])],
+)
+def test_rotations_are_right_handed(axis: str, offset: str, expected: list[int]) -> None:
+    positions, rotations = forward_kinematics(parse_bvh(ONE_AXIS % (axis, offset)))
+    np.testing.assert_allclose(positions[0, 1], expected, atol=1e-15)
+    np.testing.assert_allclose(rotations[0, 0] @ rotations[0, 0].T, np.eye(3), atol=1e-15)
 
 
 CHILD_WITH_POSITION = """HIERARCHY
