@@ -39,8 +39,8 @@ def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     for level in range(1, int(depth.max()) + 1):
         joints = np.flatnonzero(depth == level)
         parents = bvh.parents[joints]
-        parent_rotation = rotations[:, :, parents]
-        positions[:, joints] = positions[:, parents] + _rotate(parent_rotation, positions[:, joints])
+        parent_rotation, local = rotations[:, :, parents], positions[:, joints]
+        positions[:, joints] = positions[:, parents] + _rotate(parent_rotation, local)
         rotations[:, :, joints] = _compose(parent_rotation, rotations[:, :, joints])
     return positions.transpose(2, 1, 0), rotations.transpose(3, 2, 0, 1)
 
@@ -56,7 +56,7 @@ def _rotate(a: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _local_rotations(bvh: Bvh) -> np.ndarray:
-    """Each joint's rotation channels multiplied in listed order, shape (3, 3, n_joints, n_frames)."""
+    """Each joint's rotation channels multiplied in order listed: (3, 3, n_joints, n_frames)."""
     n_joints = len(bvh.joint_names)
     rotations = np.zeros((3, 3, n_joints, bvh.n_frames))
     for i in range(3):
