@@ -56,7 +56,7 @@ def _lr(pattern: str, *fallbacks: str) -> tuple[Candidates, Candidates]:
     return _sub(pattern, "Left", "Right", *fallbacks)
 
 
-# Order matters: cmu-mb before mixamo (cmu-mb has Neck and Neck1, the method uses Neck1).
+# Tried in order; the first layout that fills every role wins.
 LAYOUTS: dict[str, dict[str, Candidates]] = {
     "cmu-mb": _sided(
         "Hips",
@@ -123,19 +123,6 @@ LAYOUTS: dict[str, dict[str, Candidates]] = {
         ankle=_lr("{s}Ankle"),
         toe=_lr("{s}Toe"),
     ),
-    "mixamo": _sided(
-        "Hips",
-        "Neck",
-        "Head",
-        hip=_lr("{s}UpLeg"),
-        shoulder=_lr("{s}Arm"),
-        elbow=_lr("{s}ForeArm"),
-        wrist=_lr("{s}Hand"),
-        finger=_lr("{s}HandIndex1"),
-        knee=_lr("{s}Leg"),
-        ankle=_lr("{s}Foot"),
-        toe=_lr("{s}ToeBase"),
-    ),
     # Unity HumanBodyBones (VMC); PROTOCOLS.md: the index finger falls back to the hand.
     "unity": _sided(
         "Hips",
@@ -179,6 +166,11 @@ LAYOUTS: dict[str, dict[str, Candidates]] = {
         toe=_sub("{s}_foot", "l", "r"),
     ),
 }
+
+
+# Mixamo names its joints as cmu-mb does but has no Neck1; it comes after cmu-mb, whose files have
+# both Neck and Neck1 (the method uses Neck1).
+LAYOUTS["mixamo"] = {**LAYOUTS["cmu-mb"], "neck": ("Neck",)}
 
 
 @dataclass(frozen=True)
