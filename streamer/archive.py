@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -28,10 +29,34 @@ from .features import FeatureParams
 
 FORMAT = "mocap-stream-archive"
 VERSION = 1
-CLIP_FIELDS = (
-    "id", "category", "source", "sha256", "license", "layout", "n_frames", "fs_hz",
-    "lead_in_frames", "trim", "n_samples", "height", "q_I", "q_C",
-)  # fmt: skip
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_trim(value: object) -> bool:
+    return value is None or (
+        isinstance(value, list) and len(value) == 2 and all(_is_count(v) for v in value)
+    )
+
+
+_TEXT = (lambda v: isinstance(v, str), "a string")
+_COUNT = (_is_count, "a whole number >= 0")
+_NUMBER = (_is_number, "a finite number")
+# Each clip entry's fields (docs/archive-format.md), with the check load_archive applies.
+_CLIP_CHECKS: dict[str, tuple[Callable[[object], bool], str]] = {
+    "id": _TEXT, "category": _TEXT, "source": _TEXT, "sha256": _TEXT,
+    "license": (lambda v: v is None or isinstance(v, str), "a string or null"),
+    "layout": _TEXT, "n_frames": _COUNT, "fs_hz": _NUMBER, "lead_in_frames": _COUNT,
+    "trim": (_is_trim, "null or [n1, n2]"), "n_samples": _COUNT, "height": _NUMBER,
+    "q_I": _NUMBER, "q_C": _NUMBER,
+}  # fmt: skip
+CLIP_FIELDS = tuple(_CLIP_CHECKS)
 
 
 def default_archive_path() -> Path:
@@ -105,6 +130,8 @@ def _record_or_error(root: Path, clip: DatasetClip, params: FeatureParams) -> di
         return clip_record(root, clip, params)
     except MocapError as exc:
         return {"source": clip.source, "error": str(exc)}
+    except Exception as exc:  # a bug met by one clip must not cost the others their points
+        return {"source": clip.source, "error": f"{root / clip.source}: internal error: {exc!r}"}
 
 
 def build_archive(
@@ -123,6 +150,9 @@ def build_archive(
     clips = dataset_clips(root)
     jobs = jobs or os.cpu_count() or 1
     results: dict[str, dict[str, Any]] = {}
+    if not (root / "MANIFEST.tsv").is_file():  # files beside the category folders have no label
+        for path in sorted(root.glob("*.bvh")):
+            results[path.name] = {"source": path.name, "error": f"{path}: not in a category folder"}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_record_or_error, root, clip, params): clip for clip in clips}
         for done, future in enumerate(as_completed(futures), start=1):
@@ -130,7 +160,7 @@ def build_archive(
             results[clip.source] = future.result()
             if progress is not None:
                 progress(done, len(clips), clip.source)
-    ordered = [results[clip.source] for clip in clips]
+    ordered = sorted(results.values(), key=lambda record: record["source"])
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -207,16 +237,21 @@ def load_archive(path: Path) -> Archive:
         params = FeatureParams(**data["params"])
     except (KeyError, TypeError, ValueError) as exc:
         raise ArchiveError(f"{path}: field 'params' is invalid: {exc}") from exc
+    for field in ("dataset", "attribution"):
+        if not isinstance(data.get(field), str):
+            raise ArchiveError(f"{path}: field {field!r} must be a string")
+    if not isinstance(data.get("failed"), list):
+        raise ArchiveError(f"{path}: field 'failed' must be a list")
     clips = data.get("clips")
-    if not isinstance(clips, list):
-        raise ArchiveError(f"{path}: field 'clips' must be a list")
+    if not isinstance(clips, list) or not clips:
+        raise ArchiveError(f"{path}: field 'clips' must be a non-empty list")
     for i, clip in enumerate(clips):
         missing = [f for f in CLIP_FIELDS if not isinstance(clip, dict) or f not in clip]
         if missing:
             raise ArchiveError(f"{path}: clips[{i}] lacks field(s) {missing}")
-        for field in ("q_I", "q_C"):
-            if not isinstance(clip[field], int | float):
+        for field, (check, kind) in _CLIP_CHECKS.items():
+            if not check(clip[field]):
                 raise ArchiveError(
-                    f"{path}: clips[{i}].{field} must be a number, got {clip[field]!r}"
+                    f"{path}: clips[{i}].{field} must be {kind}, got {clip[field]!r}"
                 )
     return Archive(path, params, clips, data)

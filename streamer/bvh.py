@@ -22,6 +22,7 @@ import numpy as np
 
 from .errors import BvhError
 
+FRAME_TIME_RANGE_S = (1e-4, 10.0)  # 10 kHz to 0.1 Hz: anything else is a damaged header
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
 
@@ -137,7 +138,8 @@ def parse_bvh(text: str, *, source: str = "<string>") -> Bvh:
     BvhError
         For any text that is not a complete, consistent BVH file.
     """
-    lines = text.splitlines()
+    # Only CR, LF and CRLF end lines, so line numbers match what an editor shows.
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     tokens = _Tokens(lines, source)
     nodes = _parse_hierarchy(tokens)
     if not tokens.motion_line:
@@ -166,7 +168,7 @@ def read_bvh(path: str | Path) -> Bvh:
     except OSError as exc:
         raise BvhError(f"cannot read: {exc.strerror}", source=str(path), line=None) from exc
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # -sig: a byte-order mark is not part of the text
     except UnicodeDecodeError:
         # Old exporters write Latin-1 joint names; every byte decodes, numbers are ASCII anyway.
         text = raw.decode("latin-1")
@@ -254,7 +256,7 @@ def _joint_body(
             )
         elif word == "CHANNELS" and channels is None:
             count_token, count_line = tokens.next("the channel count")
-            if not count_token.isdigit():
+            if not _is_whole_number(count_token):
                 raise tokens.error(f"channel count {count_token!r} is not a whole number", line)
             names = []
             for _ in range(int(count_token)):
@@ -296,7 +298,7 @@ def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float,
     if word != "Frames:":
         raise BvhError(f"expected 'Frames:', found {word!r}", source=source, line=line)
     count, line = take("the frame count")
-    if not count.isdigit():
+    if not _is_whole_number(count):
         raise BvhError(f"Frames: {count!r} is not a whole number", source=source, line=line)
     for expected in ("Frame", "Time:"):
         word, line = take(repr(expected))
@@ -307,8 +309,13 @@ def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float,
         frame_time_s = float(value)
     except ValueError:
         raise BvhError(f"Frame Time: {value!r} is not a number", source=source, line=line) from None
-    if not (math.isfinite(frame_time_s) and frame_time_s > 0):
-        raise BvhError(f"Frame Time: {value} must be > 0 seconds", source=source, line=line)
+    low, high = FRAME_TIME_RANGE_S
+    if not low <= frame_time_s <= high:
+        raise BvhError(
+            f"Frame Time: {value} must be between {low} and {high} seconds",
+            source=source,
+            line=line,
+        )
     if words:
         raise BvhError(f"unexpected {words[0]!r} after Frame Time", source=source, line=line)
     return int(count), frame_time_s, line + 1
@@ -371,6 +378,10 @@ def _scan_motion(
             line=last_line,
         )
     return np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
+
+
+def _is_whole_number(word: str) -> bool:
+    return word.isascii() and word.isdigit()  # str.isdigit alone accepts '²'
 
 
 def _is_float(word: str) -> bool:

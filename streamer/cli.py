@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import __version__
 from .archive import (
     Archive,
     build_archive,
@@ -21,7 +23,7 @@ from .archive import (
     progress_bar,
     write_archive,
 )
-from .clips import bvh_features
+from .clips import ClipFeatures, bvh_features
 from .errors import MocapError
 from .evaluate import nearest, separation, zscore
 from .features import FeatureParams
@@ -52,41 +54,60 @@ def _params(args: argparse.Namespace) -> FeatureParams:
     )
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mocap-stream",
         description="Motion intensity and complexity (Miura 2022) of motion capture.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
+    joint_map_help = "JSON file of role -> joint name, for skeletons no layout knows"
 
     features = commands.add_parser("features", help="q_I and q_C of whole BVH clips")
-    features.add_argument("files", nargs="+", type=Path, metavar="FILE")
+    features.add_argument("files", nargs="+", type=Path, metavar="FILE", help="BVH files")
     _feature_options(features)
-    features.add_argument("--joint-map", type=Path, help="JSON file: role -> joint name")
+    features.add_argument("--joint-map", type=Path, help=joint_map_help)
     features.add_argument("--json", action="store_true", help="one JSON object per line")
 
     archive = commands.add_parser("archive", help="build, score and query a reference archive")
     verbs = archive.add_subparsers(dest="verb", required=True)
     build = verbs.add_parser("build", help="compute every labelled clip's point")
-    build.add_argument("folder", type=Path, metavar="DIR")
-    build.add_argument("--out", type=Path, required=True, metavar="FILE")
+    build.add_argument(
+        "folder", type=Path, metavar="DIR",
+        help="clips in <category>/ sub-folders, or listed in DIR/MANIFEST.tsv",
+    )  # fmt: skip
+    build.add_argument("--out", type=Path, required=True, metavar="FILE", help="archive to write")
     build.add_argument("--notice", type=Path, help="text file of licences and citations to embed")
-    build.add_argument("--jobs", type=int, default=None, help="processes (default: one per core)")
+    build.add_argument("--jobs", type=_positive_int, help="processes (default: one per core)")
     _feature_options(build)
     evaluate = verbs.add_parser("eval", help="DB index and 1-NN accuracy of an archive")
-    evaluate.add_argument("archive", type=Path, nargs="?", metavar="FILE", help="default: shipped")
-    evaluate.add_argument("--json", action="store_true")
+    evaluate.add_argument(
+        "archive", type=Path, nargs="?", metavar="FILE", help="archive (default: the shipped one)"
+    )
+    evaluate.add_argument("--json", action="store_true", help="one JSON object")
     classify = verbs.add_parser("classify", help="nearest category of new clips")
-    classify.add_argument("archive", type=Path, metavar="FILE")
-    classify.add_argument("files", nargs="+", type=Path, metavar="CLIP")
-    classify.add_argument("--json", action="store_true")
+    classify.add_argument("archive", type=Path, metavar="FILE", help="archive to compare with")
+    classify.add_argument("files", nargs="+", type=Path, metavar="CLIP", help="BVH files")
+    classify.add_argument("--joint-map", type=Path, help=joint_map_help)
+    classify.add_argument("--json", action="store_true", help="one JSON object per line")
 
     commands.add_parser("sys-info", help="versions, for bug reports")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 1 some input failed, 2 usage)."""
+    """Run the command line; returns the exit status.
+
+    0 all went well; 1 an input, a file or a value failed (said on stderr); 2 the command line
+    itself is malformed (argparse's usage message).
+    """
     args = _parser().parse_args(argv)
     try:
         if args.command == "features":
@@ -97,30 +118,42 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _build(args)
         archive = load_archive(args.archive or default_archive_path())
         return _eval(archive, args.json) if args.verb == "eval" else _classify(archive, args)
-    except (MocapError, ValueError) as exc:
+    except (MocapError, ValueError, OSError) as exc:
+        if isinstance(exc, BrokenPipeError):  # the reader left (`| head`): stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
         print(f"mocap-stream: error: {exc}", file=sys.stderr)
         return 1
 
 
-def _features(args: argparse.Namespace) -> int:
-    params = _params(args)
-    joint_map = load_joint_map(args.joint_map) if args.joint_map else None
-    failed = 0
-    for path in args.files:
+def _each_clip(
+    paths: list[Path], params: FeatureParams, joint_map_path: Path | None, failed: list[Path]
+) -> Iterator[ClipFeatures]:
+    """Each file's features; a file that fails is reported on stderr, added to ``failed`` and
+    skipped, so the others still run."""
+    joint_map = load_joint_map(joint_map_path) if joint_map_path else None
+    for path in paths:
         try:
-            record = bvh_features(path, params, joint_map=joint_map).as_dict()
+            yield bvh_features(path, params, joint_map=joint_map)
         except MocapError as exc:
-            failed += 1
+            failed.append(path)
             print(f"mocap-stream: {exc}", file=sys.stderr)
-            continue
+        except Exception as exc:  # a bug met by one file must not stop the others
+            failed.append(path)
+            print(f"mocap-stream: {path}: internal error: {exc!r}", file=sys.stderr)
+
+
+def _features(args: argparse.Namespace) -> int:
+    failed: list[Path] = []
+    for clip in _each_clip(args.files, _params(args), args.joint_map, failed):
+        record = clip.as_dict()
         if args.json:
             print(json.dumps(record), flush=True)
         else:
-            trim = record["trim"]
             print(
-                f"{path}: q_I={record['q_I']:.4f} q_C={record['q_C']:.4f} "
+                f"{clip.path}: q_I={record['q_I']:.4f} q_C={record['q_C']:.4f} "
                 f"({record['layout']}, {record['fs_hz']:.2f} Hz, {record['n_frames']} frames, "
-                f"lead-in {record['lead_in_frames']} dropped, trim {trim})",
+                f"lead-in {record['lead_in_frames']} dropped, trim {record['trim']})",
                 flush=True,
             )
     return 1 if failed else 0
@@ -128,6 +161,8 @@ def _features(args: argparse.Namespace) -> int:
 
 def _build(args: argparse.Namespace) -> int:
     notice = args.notice.read_text(encoding="utf-8") if args.notice else ""
+    if not args.out.parent.is_dir():  # say so before the clips are computed, not after
+        raise FileNotFoundError(f"--out {args.out}: folder {args.out.parent} does not exist")
     archive = build_archive(
         args.folder, _params(args), notice=notice, jobs=args.jobs, progress=progress_bar
     )
@@ -141,7 +176,7 @@ def _build(args: argparse.Namespace) -> int:
 def _eval(archive: Archive, as_json: bool) -> int:
     points, labels = archive.points, archive.labels
     raw, scaled = separation(points, labels), separation(zscore(points), labels)
-    counts = {c: int(np.sum(labels == c)) for c in raw.categories}
+    members = {c: points[labels == c] for c in raw.categories}
     report: dict[str, Any] = {
         "archive": str(archive.path),
         "n_clips": len(labels),
@@ -151,7 +186,11 @@ def _eval(archive: Archive, as_json: bool) -> int:
         "accuracy": raw.accuracy,
         "per_category": {
             c: {
-                "n_clips": counts[c],
+                "n_clips": len(members[c]),
+                "q_I_mean": float(members[c][:, 0].mean()),
+                "q_I_sd": float(members[c][:, 0].std()),
+                "q_C_mean": float(members[c][:, 1].mean()),
+                "q_C_sd": float(members[c][:, 1].std()),
                 "db_term_raw": float(raw.db_terms[i]),
                 "db_term_zscored": float(scaled.db_terms[i]),
                 "accuracy": float(raw.category_accuracy[i]),
@@ -167,29 +206,29 @@ def _eval(archive: Archive, as_json: bool) -> int:
     print(f"parameters: k1={p.k1} k2={p.k2} sigma_s={p.sigma_s} trim={p.trim} fs_hz={p.fs_hz}")
     print(f"DB index (lower is better): raw {raw.db_index:.3f}, z-scored {scaled.db_index:.3f}")
     print(f"1-NN leave-one-out accuracy: {raw.accuracy:.3f}")
-    print(f"{'category':<16}{'clips':>6}{'DB raw':>9}{'DB z':>9}{'1-NN':>7}")
+    print(
+        f"{'category':<16}{'clips':>6}{'q_I mean':>10}{'sd':>6}{'q_C mean':>10}{'sd':>6}"
+        f"{'DB raw':>9}{'DB z':>9}{'1-NN':>7}"
+    )
     for c, row in report["per_category"].items():
         print(
-            f"{c:<16}{row['n_clips']:>6}{row['db_term_raw']:>9.3f}"
+            f"{c:<16}{row['n_clips']:>6}{row['q_I_mean']:>10.2f}{row['q_I_sd']:>6.2f}"
+            f"{row['q_C_mean']:>10.2f}{row['q_C_sd']:>6.2f}{row['db_term_raw']:>9.3f}"
             f"{row['db_term_zscored']:>9.3f}{row['accuracy']:>7.3f}"
         )
+    print("(sd: population standard deviation over the category's clips)")
     print(f"for comparison, {PAPER}")
     return 0
 
 
 def _classify(archive: Archive, args: argparse.Namespace) -> int:
-    failed = 0
-    for path in args.files:
-        try:
-            point = bvh_features(path, archive.params).point
-        except MocapError as exc:
-            failed += 1
-            print(f"mocap-stream: {exc}", file=sys.stderr)
-            continue
+    failed: list[Path] = []
+    for clip in _each_clip(args.files, archive.params, args.joint_map, failed):
+        point = clip.point
         index, distance = nearest(archive.points, np.array([[point.q_I, point.q_C]]))
         match = archive.clips[int(index[0])]
         record = {
-            "path": str(path),
+            "path": clip.path,
             "category": match["category"],
             "nearest_id": match["id"],
             "distance": float(distance[0]),
@@ -200,7 +239,7 @@ def _classify(archive: Archive, args: argparse.Namespace) -> int:
             print(json.dumps(record), flush=True)
         else:
             print(
-                f"{path}: {record['category']} (nearest {record['nearest_id']}, "
+                f"{clip.path}: {record['category']} (nearest {record['nearest_id']}, "
                 f"distance {record['distance']:.4f})",
                 flush=True,
             )

@@ -29,11 +29,11 @@ class FeatureParams:
     k1, k2 : float
         Frequency weights of q_I and q_C (>= 0); 2 and 1 "proposed", 0 and 0 "unweighted".
     sigma_s : float
-        Standard deviation of the Gaussian jitter filter, seconds (>= 0).
+        Standard deviation of the Gaussian jitter filter, seconds (0 to 1).
     trim : bool
         Trim the speed to the samples between the first and last above 0.75 x its mean.
     fs_hz : float or None
-        Resample to this rate, Hz, before filtering; None keeps the source's rate.
+        Resample to this rate, Hz (up to 10 kHz), before filtering; None keeps the source's rate.
     """
 
     k1: float = 2.0
@@ -43,15 +43,21 @@ class FeatureParams:
     fs_hz: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "sigma_s"):
+        for name, high in (("k1", math.inf), ("k2", math.inf), ("sigma_s", 1.0)):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name}={value!r} must be a finite number >= 0")
-        if self.fs_hz is not None and not (math.isfinite(self.fs_hz) and self.fs_hz > 0):
-            raise ValueError(f"fs_hz={self.fs_hz!r} must be a finite rate in Hz > 0, or None")
+            if not (_is_number(value) and 0 <= value <= high):
+                raise ValueError(f"{name}={value!r} must be a finite number from 0 to {high}")
+        if not isinstance(self.trim, bool):
+            raise ValueError(f"trim={self.trim!r} must be true or false")
+        if self.fs_hz is not None and not (_is_number(self.fs_hz) and 0 < self.fs_hz <= 1e4):
+            raise ValueError(f"fs_hz={self.fs_hz!r} must be a rate in Hz > 0 and <= 10000, or None")
 
     def as_dict(self) -> dict[str, float | bool | None]:
         return asdict(self)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True)

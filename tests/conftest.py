@@ -27,8 +27,3 @@ def require_shared() -> Path:
     if os.environ.get("CI") == "true":
         pytest.fail(reason)
     pytest.skip(reason)
-
-
-@pytest.fixture
-def shared_mocap() -> Path:
-    return require_shared()

@@ -19,6 +19,7 @@ from mocap_stream.archive import (
 from mocap_stream.errors import ArchiveError
 from mocap_stream.features import FeatureParams
 
+from conftest import require_shared
 from synthetic import bvh_text
 
 REPO = Path(__file__).resolve().parents[1]
@@ -89,7 +90,14 @@ def test_dataset_errors(tmp_path: Path) -> None:
     (lambda a: a.update(version=99), "field 'version' is 99; this reader reads 1"),
     (lambda a: a["params"].update(k1=-2), "field 'params' is invalid: k1=-2"),
     (lambda a: a["clips"][0].pop("q_C"), r"clips\[0\] lacks field\(s\) \['q_C'\]"),
-    (lambda a: a["clips"][1].update(q_I="high"), r"clips\[1\]\.q_I must be a number, got 'high'"),
+    (lambda a: a["clips"][1].update(q_I="high"), r"\[1\]\.q_I must be a finite number, got 'high'"),
+    (lambda a: a["clips"][1].update(q_C=math.nan), r"\[1\]\.q_C must be a finite number, got nan"),
+    (lambda a: a["clips"][1].update(q_C=True), r"\[1\]\.q_C must be a finite number, got True"),
+    (lambda a: a["clips"][2].update(category=None), r"\[2\]\.category must be a string, got None"),
+    (lambda a: a["clips"][0].update(trim="no"), r"clips\[0\]\.trim must be null or \[n1, n2\]"),
+    (lambda a: a["params"].update(trim="no"), "field 'params' is invalid: trim='no'"),
+    (lambda a: a.pop("attribution"), "field 'attribution' must be a string"),
+    (lambda a: a.update(failed=None), "field 'failed' must be a list"),
 ])  # fmt: skip
 def test_load_names_the_bad_field(tmp_path: Path, edit: Any, match: str) -> None:
     data = json.loads(default_archive_path().read_text())
@@ -125,7 +133,8 @@ def _same(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
 
 
-def test_shipped_archive_rebuilds_from_the_shared_clips(shared_mocap: Path, tmp_path: Path) -> None:
+def test_shipped_archive_rebuilds_from_the_shared_clips() -> None:
+    shared_mocap = require_shared()
     shipped = load_archive(default_archive_path())
     # The build names the dataset after its folder; a copy of shared/ may sit anywhere.
     rebuilt = build_archive(
@@ -143,3 +152,38 @@ def test_same_helper_detects_differences() -> None:
     assert not _same([1, 2], [1, 2, 3])
     assert not _same({"a": "x"}, {"a": "y"})
     assert _same({"a": [1.0, "s"]}, {"a": [1.0 + 1e-12, "s"]})
+
+
+def test_loose_files_beside_category_folders_are_reported(tmp_path: Path) -> None:
+    root = make_dataset(tmp_path / "data")
+    (root / "stray.bvh").write_text(bvh_text())
+    archive = build_archive(root, FeatureParams(), jobs=1)
+    assert [f["source"] for f in archive["failed"]] == ["fast/broken.bvh", "stray.bvh"]
+    assert "stray.bvh: not in a category folder" in archive["failed"][1]["error"]
+
+
+def test_an_archive_without_clips_is_refused(tmp_path: Path) -> None:
+    data = json.loads(default_archive_path().read_text())
+    data["clips"] = []
+    path = tmp_path / "empty.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ArchiveError, match="field 'clips' must be a non-empty list"):
+        load_archive(path)
+
+
+def test_an_internal_error_in_one_clip_is_recorded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A planted bug (no real input is known to reach one): the clip lands in `failed`.
+    import mocap_stream.archive as archive_module
+    from mocap_stream.archive import DatasetClip, _record_or_error
+
+    def broken(*args: object) -> dict[str, object]:
+        raise ZeroDivisionError("planted")
+
+    monkeypatch.setattr(archive_module, "clip_record", broken)
+    record = _record_or_error(tmp_path, DatasetClip("a/b.bvh", "a", None), FeatureParams())
+    assert record == {
+        "source": "a/b.bvh",
+        "error": f"{tmp_path / 'a/b.bvh'}: internal error: ZeroDivisionError('planted')",
+    }

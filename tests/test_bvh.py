@@ -58,6 +58,19 @@ def test_crlf_tabs_and_braces_on_the_keyword_line() -> None:
     np.testing.assert_array_equal(bvh.motion, parse_bvh(TWO_JOINTS).motion)
 
 
+def test_old_mac_line_ends_and_byte_order_mark(tmp_path: Path) -> None:
+    path = tmp_path / "bom.bvh"
+    path.write_bytes(b"\xef\xbb\xbf" + TWO_JOINTS.replace("\n", "\r").encode())
+    np.testing.assert_array_equal(read_bvh(path).motion, parse_bvh(TWO_JOINTS).motion)
+
+
+def test_form_feed_does_not_shift_line_numbers() -> None:
+    error = _error(
+        TWO_JOINTS.replace("OFFSET 0 0 0", "OFFSET 0 0 0\f").replace("Frames: 2", "Frames: x")
+    )
+    assert error.line == 17
+
+
 def test_joint_names_may_contain_spaces() -> None:
     bvh = parse_bvh(TWO_JOINTS.replace("JOINT mixamorig:Spine", "JOINT Upper Spine"))
     assert bvh.joint_names[1] == "Upper Spine"
@@ -113,7 +126,14 @@ def _error(text: str) -> BvhError:
             9,
             "unknown channel 'Wrotation'",
         ),
-        (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0"), 18, "must be > 0 seconds"),
+        (
+            lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0"),
+            18,
+            "between 0.0001 and 10",
+        ),
+        (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 1e-320"), 18, "between 0.0001"),
+        (lambda t: t.replace("Frames: 2", "Frames: ²"), 17, "Frames: '²' is not a whole number"),
+        (lambda t: t.replace("CHANNELS 3", "CHANNELS ³"), 9, "channel count '³' is not a whole"),
         (lambda t: t.replace("MOTION", "MOTIONS"), 16, "expected ROOT, JOINT, End Site"),
         (
             lambda t: t.replace("JOINT mixamorig:Spine", "JOINT Hips"),
@@ -163,8 +183,9 @@ def _manifest() -> dict[str, dict[str, str]]:
     "path", shared_clips() or [None], ids=lambda p: p and f"{p.parent.name}/{p.name}"
 )
 def test_reads_every_shared_clip(path: Path | None) -> None:
-    row = _manifest()[f"{path.parent.name}/{path.name}"] if path else {}
+    manifest = _manifest()  # skips (fails in CI) when the clips are absent: path is None then
     assert path is not None
+    row = manifest[f"{path.parent.name}/{path.name}"]
     bvh = read_bvh(path)
     assert bvh.n_frames == int(row["frames"])
     assert bvh.motion.shape[1] == int(row["channels"])

@@ -7,13 +7,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mocap_stream.bvh import Bvh, parse_bvh
 from mocap_stream.errors import BvhError
+from mocap_stream.kinematics import forward_kinematics
 
 from test_bvh import TWO_JOINTS
 
 WORDS = st.sampled_from(
     ["HIERARCHY", "ROOT", "JOINT", "End", "Site", "{", "}", "OFFSET", "CHANNELS", "3", "6",
      "Xrotation", "Yposition", "MOTION", "Frames:", "Frame", "Time:", "0.01", "-1e3", "nan",
-     "1e999", "x", "\n", "\r\n", "\t", " "]
+     "1e999", "x", "²", "٣", "\n", "\r\n", "\t", " "]
 )  # fmt: skip
 
 
@@ -24,6 +25,9 @@ def _parses_or_documented_error(text: str) -> None:
         assert str(exc).startswith("fuzz.bvh")
         assert exc.line is None or exc.line >= 1
         return
+    positions, rotations = forward_kinematics(bvh)  # whatever parses can be posed
+    assert positions.shape == (bvh.n_frames, len(bvh.joint_names), 3)
+    assert np.isfinite(positions).all() and np.isfinite(rotations).all()
     assert isinstance(bvh, Bvh)
     n_channels = sum(len(c) for c in bvh.channels)
     assert bvh.motion.shape == (bvh.n_frames, n_channels)
@@ -48,3 +52,14 @@ def test_bvh_like_word_salad(text: str) -> None:
 @given(st.integers(0, len(TWO_JOINTS)), st.integers(0, 12), st.text(max_size=6))
 def test_mutated_valid_file(start: int, length: int, insert: str) -> None:
     _parses_or_documented_error(TWO_JOINTS[:start] + insert + TWO_JOINTS[start + length :])
+
+
+# The header values the reader turns into numbers, each replaced by arbitrary text.
+_NUMBER_SLOTS = ("Frames: 2", "Frame Time: 0.0333333", "CHANNELS 3", "CHANNELS 6", "OFFSET 1.5e1")
+
+
+@settings(max_examples=500)
+@given(st.sampled_from(_NUMBER_SLOTS), st.text(max_size=8))
+def test_header_numbers_replaced_by_any_text(slot: str, value: str) -> None:
+    keyword = slot.rsplit(" ", 1)[0]
+    _parses_or_documented_error(TWO_JOINTS.replace(slot, f"{keyword} {value}"))

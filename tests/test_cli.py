@@ -7,9 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mocap_stream.archive import default_archive_path, load_archive
 from mocap_stream.cli import main
+from mocap_stream.clips import bvh_features
+from mocap_stream.features import FeatureParams
 
 from conftest import TIMEOUT_S
 from synthetic import bvh_text
@@ -40,16 +43,24 @@ def test_features_json(clips: list[Path], capsys: pytest.CaptureFixture[str]) ->
     assert records[1]["q_I"] > records[0]["q_I"]
 
 
-def test_features_options_reach_the_method(
-    clips: list[Path], capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("flags", "params"),
+    [
+        (["--k1", "0.5"], FeatureParams(k1=0.5)),
+        (["--k2", "3"], FeatureParams(k2=3.0)),
+        (["--sigma-s", "0.05"], FeatureParams(sigma_s=0.05)),
+        (["--no-trim"], FeatureParams(trim=False)),
+        (["--fs-hz", "30"], FeatureParams(fs_hz=30.0)),
+    ],
+)
+def test_each_feature_option_reaches_the_method(
+    flags: list[str], params: FeatureParams, clips: list[Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    main(["features", "--json", str(clips[0])])
-    default = json.loads(capsys.readouterr().out)
-    main(["features", "--json", "--k1", "0", "--k2", "0", "--no-trim", "--fs-hz", "30",
-          "--sigma-s", "0.05", str(clips[0])])  # fmt: skip
-    changed = json.loads(capsys.readouterr().out)
-    assert changed["trim"] is None and changed["fs_hz"] == 30.0
-    assert changed["q_I"] != default["q_I"] and changed["q_C"] != default["q_C"]
+    assert main(["features", "--json", *flags, str(clips[0])]) == 0
+    record = json.loads(capsys.readouterr().out)
+    expected = bvh_features(clips[0], params).as_dict()
+    assert record == expected
+    assert record != bvh_features(clips[0], FeatureParams()).as_dict()
 
 
 def test_a_failing_file_does_not_stop_the_others(
@@ -100,6 +111,9 @@ def test_archive_build_eval_classify(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert report["accuracy"] == 1.0
     assert set(report["per_category"]) == {"fast", "slow"}
     assert report["db_index"]["raw"] > 0 and report["db_index"]["zscored"] > 0
+    fast_q_i = [c["q_I"] for c in archive.clips if c["category"] == "fast"]
+    assert report["per_category"]["fast"]["q_I_mean"] == pytest.approx(sum(fast_q_i) / 3)
+    assert report["per_category"]["fast"]["q_I_sd"] == pytest.approx(float(np.std(fast_q_i)))
 
     probe = tmp_path / "probe.bvh"
     probe.write_text(bvh_text(freq_hz=2.4, seed=9))
@@ -127,3 +141,76 @@ def test_console_script_and_sys_info() -> None:
         capture_output=True, text=True, timeout=TIMEOUT_S, check=True,
     )  # fmt: skip
     assert result.stdout.startswith("mocap-stream ") and "numpy " in result.stdout
+
+
+def test_version_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.startswith("mocap-stream ")
+    with pytest.raises(SystemExit) as info:
+        main(["archive", "build", "x", "--out", "y.json", "--jobs", "0"])
+    assert info.value.code == 2 and "--jobs: 0 must be >= 1" in capsys.readouterr().err
+
+
+def test_build_checks_files_before_computing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = make_dataset(tmp_path / "data")
+    out = tmp_path / "no" / "archive.json"
+    assert main(["archive", "build", str(root), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"--out {out}: folder {out.parent} does not exist" in err and "Traceback" not in err
+    assert main(["archive", "build", str(root), "--out", "a.json", "--notice", "none.txt"]) == 1
+    assert "No such file or directory: 'none.txt'" in capsys.readouterr().err
+
+
+def test_classify_with_joint_map(
+    clips: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mocap_stream.skeleton import LAYOUTS
+
+    renamed = tmp_path / "renamed.bvh"
+    renamed.write_text(clips[1].read_text().replace("LeftToe", "FootTip_L"))
+    joint_map = {role: names[0] for role, names in LAYOUTS["perfume"].items()}
+    joint_map["toe_l"] = "FootTip_L"
+    map_path = tmp_path / "map.json"
+    map_path.write_text(json.dumps(joint_map))
+    archive = str(default_archive_path())
+    assert main(["archive", "classify", archive, "--joint-map", str(map_path), str(renamed)]) == 0
+    assert capsys.readouterr().out.startswith(f"{renamed}: ")
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
+    paths = []
+    for i in range(30):
+        path = tmp_path / f"c{i}.bvh"
+        path.write_text(bvh_text(seed=i))
+        paths.append(str(path))
+    with subprocess.Popen(
+        [sys.executable, "-m", "mocap_stream", "features", *paths],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    ) as process:  # fmt: skip
+        assert process.stdout is not None and process.stderr is not None
+        assert process.stdout.readline().startswith(paths[0])
+        process.stdout.close()  # like `| head -1`
+        err = process.stderr.read()
+        assert process.wait(timeout=TIMEOUT_S) == 1
+    assert err == ""  # no traceback, no "Exception ignored" at exit
+
+
+def test_an_internal_error_in_one_file_spares_the_others(
+    clips: list[Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No real input is known to reach a bug any more, so one is planted for the first file.
+    import mocap_stream.cli as cli
+
+    def flaky(path: Path, *args: object, **kwargs: object) -> object:
+        if path == clips[0]:
+            raise RuntimeError("planted")
+        return bvh_features(path, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(cli, "bvh_features", flaky)
+    assert main(["features", str(clips[0]), str(clips[1])]) == 1
+    out, err = capsys.readouterr()
+    assert f"{clips[0]}: internal error: RuntimeError('planted')" in err
+    assert out.startswith(f"{clips[1]}: q_I=")

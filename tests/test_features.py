@@ -81,9 +81,12 @@ def test_still_figure_is_a_feature_error() -> None:
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
-    ({"k1": -1.0}, "k1=-1.0 must be a finite number >= 0"),
-    ({"sigma_s": float("nan")}, "sigma_s=nan must be a finite number >= 0"),
-    ({"fs_hz": 0.0}, r"fs_hz=0.0 must be a finite rate in Hz > 0, or None"),
+    ({"k1": -1.0}, "k1=-1.0 must be a finite number from 0 to inf"),
+    ({"sigma_s": float("nan")}, "sigma_s=nan must be a finite number from 0 to 1.0"),
+    ({"sigma_s": 2.0}, "sigma_s=2.0 must be a finite number from 0 to 1.0"),
+    ({"k2": True}, "k2=True must be a finite number"),
+    ({"trim": "no"}, "trim='no' must be true or false"),
+    ({"fs_hz": 0.0}, r"fs_hz=0.0 must be a rate in Hz > 0 and <= 10000, or None"),
 ])  # fmt: skip
 def test_parameters_are_validated(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):

@@ -96,6 +96,13 @@ def test_position_channels_that_match_offset_replace_it() -> None:
     np.testing.assert_allclose(positions[:, 1], [[0, 65, 0], [1, 67, 0]])
 
 
+def test_root_position_channels_always_add_to_offset() -> None:
+    # The replace rule is for non-root joints: a root's channels equal to its OFFSET still add.
+    text = CHILD_WITH_POSITION.replace("0 5 0 %s", "0 100 0 %s") % ("0 -40 0", "0 -40 0")
+    positions, _ = forward_kinematics(parse_bvh(text))
+    np.testing.assert_allclose(positions[:, 0], [[0, 200, 0], [0, 200, 0]])
+
+
 def test_small_position_channels_add_to_offset() -> None:
     # iClone style: small displacements on top of the OFFSET.
     positions, _ = forward_kinematics(parse_bvh(CHILD_WITH_POSITION % ("0 1 0", "2 0 0")))

@@ -11,13 +11,16 @@ from mocap_stream.bvh import read_bvh
 from mocap_stream.errors import SkeletonError
 from mocap_stream.skeleton import LAYOUTS, ROLES, load_joint_map, map_roles
 
+from conftest import require_shared
+
 
 def test_roles_are_pelvis_hips_and_sixteen_principal_joints() -> None:
     assert len(ROLES) == 19 and ROLES[:3] == ("pelvis", "hip_l", "hip_r")
     assert len(set(ROLES)) == 19
 
 
-def test_every_shared_clip_maps_to_its_manifest_layout(shared_mocap: Path) -> None:
+def test_every_shared_clip_maps_to_its_manifest_layout() -> None:
+    shared_mocap = require_shared()
     with (shared_mocap / "MANIFEST.tsv").open(newline="", encoding="utf-8") as handle:
         rows = list(csv.DictReader(handle, delimiter="\t"))
     seen = set()
@@ -30,7 +33,8 @@ def test_every_shared_clip_maps_to_its_manifest_layout(shared_mocap: Path) -> No
     assert seen == {"cmu-mb", "cmu-sl-daz", "iclone-cc3", "bandai-namco", "perfume"}
 
 
-def test_shared_layout_names_match_method_table(shared_mocap: Path) -> None:
+def test_shared_layout_names_match_method_table() -> None:
+    shared_mocap = require_shared()
     bvh = read_bvh(shared_mocap / "salsa" / "cmu_60_01.bvh")
     roles = dict(zip(ROLES, map_roles(bvh.joint_names).names, strict=True))
     assert roles["pelvis"] == "hip" and roles["toe_l"] == "lFoot/End" and roles["neck"] == "neck"

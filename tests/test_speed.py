@@ -11,7 +11,7 @@ from mocap_stream.features import clip_point
 from mocap_stream.kinematics import forward_kinematics
 from mocap_stream.skeleton import PELVIS, ROLES, map_roles
 
-from conftest import shared_clips
+from conftest import require_shared, shared_clips
 
 
 def _standing(n_frames: int = 1) -> np.ndarray:
@@ -76,6 +76,17 @@ def test_lead_in_drops_reference_pose_frames() -> None:
     assert sp.lead_in_frames(jumps, 0.01) == 5  # capped
 
 
+@pytest.mark.parametrize(("ratio", "dropped"), [(4.9, 0), (5.0, 0), (5.1, 1)])
+def test_lead_in_threshold_is_strictly_five_times_the_median(ratio: float, dropped: int) -> None:
+    # Steps of 0.25 (exact in binary, so 5.0 x sits exactly on the threshold) by one joint along
+    # x, the first step `ratio` x as long.
+    steps = np.full(40, 0.25)
+    steps[0] = ratio * 0.25
+    positions = np.zeros((41, len(ROLES), 3))
+    positions[1:, ROLES.index("head"), 0] = np.cumsum(steps)
+    assert sp.lead_in_frames(positions, 1.0) == dropped
+
+
 def test_trim_bounds_on_crafted_speed() -> None:
     v = np.array([0.0, 0.0, 1.0, 2.0, 3.0, 0.0, 0.0])  # mean 6/7, threshold 0.643
     assert sp.trim_bounds(v) == (2, 4)
@@ -126,11 +137,8 @@ def test_estimated_pelvis_rotation_against_bvh_rotation_on_real_clips() -> None:
     # Measured on the 146 shared clips (docs/method-notes.md): after the constant rest-pose
     # offset, the estimate follows the BVH pelvis within a median 1.6 deg; the points move by a
     # median 0.055 in q_I and 0.051 in q_C. Asserted with a margin on a spread of layouts.
+    require_shared()
     clips = shared_clips()
-    if not clips:
-        from conftest import require_shared
-
-        require_shared()
     chosen = [c for c in clips if c.stem.endswith(("_01", "normal_001", "A_test"))]
     deviation, shift_q_i, shift_q_c = [], [], []
     for path in chosen:
