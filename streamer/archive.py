@@ -105,23 +105,15 @@ def dataset_clips(root: Path) -> list[DatasetClip]:
 def clip_record(root: Path, clip: DatasetClip, params: FeatureParams) -> dict[str, Any]:
     """One archive entry (see :data:`CLIP_FIELDS`); raises MocapError for a clip that fails."""
     path = root / clip.source
-    features = bvh_features(path, params)
-    point = features.point
+    measured = bvh_features(path, params).as_dict()
+    del measured["path"]  # the archive keeps the path relative to the dataset, as `source`
     return {
         "id": clip.source.removesuffix(".bvh"),
         "category": clip.category,
         "source": clip.source,
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "license": clip.license,
-        "layout": features.layout,
-        "n_frames": features.n_frames,
-        "fs_hz": point.fs_hz,
-        "lead_in_frames": point.lead_in_frames,
-        "trim": list(point.trim) if point.trim is not None else None,
-        "n_samples": point.n_samples,
-        "height": point.height,
-        "q_I": point.q_I,
-        "q_C": point.q_C,
+        **measured,
     }
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import speed as sp
 from .errors import FeatureError
+from .skeleton import ROLES
 from .spectrum import SpeedSpectrum, complexity, intensity
 
 
@@ -128,11 +129,11 @@ def speed_signal(
     """
     if (dt_s is None) == (times_s is None):
         raise ValueError("give exactly one of dt_s (seconds per frame) and times_s (seconds)")
-    n_frames = positions.shape[0]
-    if positions.ndim != 3 or positions.shape[2] != 3 or n_frames < 4:
+    if positions.ndim != 3 or positions.shape[1:] != (len(ROLES), 3) or positions.shape[0] < 4:
         raise FeatureError(
-            f"positions of shape {positions.shape}: need (n_frames >= 4, n_roles, 3)"
+            f"positions of shape {positions.shape}: need (n_frames >= 4, {len(ROLES)}, 3)"
         )
+    n_frames = positions.shape[0]
     if times_s is None:
         assert dt_s is not None
         if not (math.isfinite(dt_s) and dt_s > 0):
@@ -156,6 +157,8 @@ def speed_signal(
     else:
         local = sp.resample(local, times_s, fs_hz)
         rate_dt_s = 1.0 / fs_hz
+        if local.shape[0] < 4:
+            raise FeatureError(f"{fs_hz=} Hz leaves {local.shape[0]} frames; need at least 4")
     filtered = sp.smooth(local, rate_dt_s, sigma_s=sigma_s)
     return SpeedSignal(sp.speed(filtered, rate_dt_s), rate_dt_s, height, dropped)
 

@@ -97,8 +97,12 @@ def test_inputs_are_validated() -> None:
     positions, pelvis, dt = _clip(n_frames=50)
     with pytest.raises(ValueError, match="give exactly one of dt_s"):
         clip_point(positions)
-    with pytest.raises(FeatureError, match=r"positions of shape \(3, 19, 3\)"):
+    with pytest.raises(FeatureError, match=r"positions of shape \(3, 19, 3\): need"):
         clip_point(positions[:3], dt_s=dt)
+    with pytest.raises(FeatureError, match=r"positions of shape \(50, 18, 3\): need"):
+        clip_point(positions[:, :18], dt_s=dt)
+    with pytest.raises(FeatureError, match="fs_hz=1.0 Hz leaves 1 frames; need at least 4"):
+        clip_point(positions, dt_s=dt, fs_hz=1.0)  # 50 frames at 60 Hz span 0.82 s
     with pytest.raises(ValueError, match=r"dt_s=-0.1 must be a finite number of seconds > 0"):
         clip_point(positions, dt_s=-0.1)
     with pytest.raises(ValueError, match=r"times_s has shape \(3,\), expected \(50,\)"):
