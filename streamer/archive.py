@@ -16,6 +16,7 @@ import os
 import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
@@ -78,16 +79,26 @@ def dataset_clips(root: Path) -> list[DatasetClip]:
     ``license``) if there is one, else every ``<category>/**/*.bvh``. Sorted by source."""
     manifest = root / "MANIFEST.tsv"
     if manifest.is_file():
-        with manifest.open(newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle, delimiter="\t")
-            missing = {"path", "category"} - set(reader.fieldnames or ())
-            if missing:
-                raise ArchiveError(f"{manifest}:1: header lacks column(s) {sorted(missing)}")
-            clips = []
-            for line, row in enumerate(reader, start=2):
-                if not row["path"] or not row["category"]:
-                    raise ArchiveError(f"{manifest}:{line}: empty path or category")
-                clips.append(DatasetClip(row["path"], row["category"], row.get("license") or None))
+        try:
+            text = manifest.read_text(encoding="utf-8-sig")
+        except UnicodeDecodeError as exc:
+            raise ArchiveError(f"{manifest}: not UTF-8 text: {exc}") from exc
+        reader = csv.DictReader(text.splitlines(), delimiter="\t")
+        missing = {"path", "category"} - set(reader.fieldnames or ())
+        if missing:
+            raise ArchiveError(f"{manifest}:1: header lacks column(s) {sorted(missing)}")
+        clips = []
+        first_line: dict[str, int] = {}
+        for line, row in enumerate(reader, start=2):
+            if not row["path"] or not row["category"]:
+                raise ArchiveError(f"{manifest}:{line}: empty path or category")
+            if row["path"] in first_line:
+                raise ArchiveError(
+                    f"{manifest}:{line}: {row['path']} is listed again (first at line "
+                    f"{first_line[row['path']]})"
+                )
+            first_line[row["path"]] = line
+            clips.append(DatasetClip(row["path"], row["category"], row.get("license") or None))
     elif root.is_dir():
         clips = [
             DatasetClip(path.relative_to(root).as_posix(), path.relative_to(root).parts[0], None)
@@ -149,7 +160,10 @@ def build_archive(
         futures = {pool.submit(_record_or_error, root, clip, params): clip for clip in clips}
         for done, future in enumerate(as_completed(futures), start=1):
             clip = futures[future]
-            results[clip.source] = future.result()
+            try:
+                results[clip.source] = future.result()
+            except BrokenProcessPool as exc:  # a worker was killed (out of memory, a signal)
+                results[clip.source] = {"source": clip.source, "error": f"worker died: {exc}"}
             if progress is not None:
                 progress(done, len(clips), clip.source)
     ordered = sorted(results.values(), key=lambda record: record["source"])
@@ -219,6 +233,8 @@ def load_archive(path: Path) -> Archive:
         raise ArchiveError(f"{path}: cannot read archive: {exc.strerror}") from exc
     except json.JSONDecodeError as exc:
         raise ArchiveError(f"{path}:{exc.lineno}: archive is not valid JSON: {exc.msg}") from exc
+    except (UnicodeDecodeError, RecursionError) as exc:
+        raise ArchiveError(f"{path}: archive is not UTF-8 JSON of sane depth: {exc}") from exc
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ArchiveError(f"{path}: field 'format' must be {FORMAT!r}")
     if data.get("version") != VERSION:

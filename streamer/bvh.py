@@ -14,6 +14,7 @@ Every problem raises :class:`~mocap_stream.errors.BvhError` naming the source an
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,12 @@ import numpy as np
 
 from .errors import BvhError
 
+# Tokens are separated by ASCII white space only: U+0085 or U+00A0 may sit inside Latin-1 names.
+_WORDS = re.compile(r"[^ \t\n\r\f\v]+")
+# What numpy's loadtxt accepts as a number; Python's float() also takes '1_0' and non-ASCII digits.
+_DECIMAL = re.compile(
+    r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.A | re.I
+)
 FRAME_TIME_RANGE_S = (1e-4, 10.0)  # 10 kHz to 0.1 Hz: anything else is a damaged header
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
@@ -73,7 +80,7 @@ class _Tokens:
         self.items: list[tuple[str, int]] = []
         self.motion_line = 0  # 1-based line of the MOTION keyword, 0 until found
         for number, line in enumerate(lines, start=1):
-            words = line.split()
+            words = _WORDS.findall(line)
             if words[:1] == ["MOTION"]:
                 self.motion_line = number
                 break
@@ -102,10 +109,9 @@ class _Tokens:
 
     def number(self, what: str) -> float:
         token, line = self.next(what)
-        try:
-            value = float(token)
-        except ValueError:
-            raise self.error(f"{what} {token!r} is not a number", line) from None
+        value = _to_float(token)
+        if value is None:
+            raise self.error(f"{what} {token!r} is not a number", line)
         if not math.isfinite(value):
             raise self.error(f"{what} {token!r} is not finite", line)
         return value
@@ -164,11 +170,11 @@ def parse_bvh(text: str, *, source: str = "<string>") -> Bvh:
 def read_bvh(path: str | Path) -> Bvh:
     """Read and parse a BVH file; errors name ``path``. See :func:`parse_bvh`."""
     try:
-        raw = Path(path).read_bytes()
+        raw = Path(path).read_bytes().removeprefix(b"\xef\xbb\xbf")  # a byte-order mark
     except OSError as exc:
         raise BvhError(f"cannot read: {exc.strerror}", source=str(path), line=None) from exc
     try:
-        text = raw.decode("utf-8-sig")  # -sig: a byte-order mark is not part of the text
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         # Old exporters write Latin-1 joint names; every byte decodes, numbers are ASCII anyway.
         text = raw.decode("latin-1")
@@ -281,7 +287,7 @@ def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float,
     """``Frames: N`` and ``Frame Time: t`` after MOTION; returns them and the first data line."""
     source = tokens.source
     number = tokens.motion_line
-    words = lines[number - 1].split()[1:]  # anything after MOTION on its line
+    words = _WORDS.findall(lines[number - 1])[1:]  # anything after MOTION on its line
 
     def take(what: str) -> tuple[str, int]:
         nonlocal number, words
@@ -291,7 +297,7 @@ def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float,
                     f"the file ends where {what} was expected", source=source, line=number
                 )
             number += 1
-            words = lines[number - 1].split()
+            words = _WORDS.findall(lines[number - 1])
         return words.pop(0), number
 
     word, line = take("'Frames:'")
@@ -305,10 +311,9 @@ def _parse_motion_header(lines: list[str], tokens: _Tokens) -> tuple[int, float,
         if word != expected:
             raise BvhError(f"expected {expected!r}, found {word!r}", source=source, line=line)
     value, line = take("the frame time")
-    try:
-        frame_time_s = float(value)
-    except ValueError:
-        raise BvhError(f"Frame Time: {value!r} is not a number", source=source, line=line) from None
+    frame_time_s = _to_float(value)
+    if frame_time_s is None:
+        raise BvhError(f"Frame Time: {value!r} is not a number", source=source, line=line)
     low, high = FRAME_TIME_RANGE_S
     if not low <= frame_time_s <= high:
         raise BvhError(
@@ -344,7 +349,7 @@ def _scan_motion(
     rows: list[list[float]] = []
     last_line = first_line - 1
     for number, line in enumerate(data_lines, start=first_line):
-        words = line.split()
+        words = _WORDS.findall(line)
         if not words:
             continue
         last_line = number
@@ -358,13 +363,11 @@ def _scan_motion(
                 source=source,
                 line=number,
             )
-        try:
-            row = [float(word) for word in words]
-        except ValueError:
-            bad = next(word for word in words if not _is_float(word))
-            raise BvhError(
-                f"motion value {bad!r} is not a number", source=source, line=number
-            ) from None
+        values = [_to_float(word) for word in words]
+        if None in values:
+            bad = words[values.index(None)]
+            raise BvhError(f"motion value {bad!r} is not a number", source=source, line=number)
+        row = [value for value in values if value is not None]
         if not all(math.isfinite(value) for value in row):
             bad = next(
                 word for word, value in zip(words, row, strict=True) if not math.isfinite(value)
@@ -384,9 +387,6 @@ def _is_whole_number(word: str) -> bool:
     return word.isascii() and word.isdigit()  # str.isdigit alone accepts '²'
 
 
-def _is_float(word: str) -> bool:
-    try:
-        float(word)
-    except ValueError:
-        return False
-    return True
+def _to_float(word: str) -> float | None:
+    """The number ``word`` spells, or None if it is not one (see :data:`_DECIMAL`)."""
+    return float(word) if _DECIMAL.fullmatch(word) else None

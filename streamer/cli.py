@@ -24,7 +24,7 @@ from .archive import (
     write_archive,
 )
 from .clips import ClipFeatures, bvh_features
-from .errors import MocapError
+from .errors import ArchiveError, MocapError
 from .evaluate import nearest, separation, zscore
 from .features import FeatureParams
 from .skeleton import load_joint_map
@@ -54,10 +54,10 @@ def _params(args: argparse.Namespace) -> FeatureParams:
     )
 
 
-def _positive_int(text: str) -> int:
+def _job_count(text: str) -> int:
     value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    if not 1 <= value <= 256:
+        raise argparse.ArgumentTypeError(f"{value} must be from 1 to 256")
     return value
 
 
@@ -85,7 +85,7 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     build.add_argument("--out", type=Path, required=True, metavar="FILE", help="archive to write")
     build.add_argument("--notice", type=Path, help="text file of licences and citations to embed")
-    build.add_argument("--jobs", type=_positive_int, help="processes (default: one per core)")
+    build.add_argument("--jobs", type=_job_count, help="processes (default: one per core)")
     _feature_options(build)
     evaluate = verbs.add_parser("eval", help="DB index and 1-NN accuracy of an archive")
     evaluate.add_argument(
@@ -110,20 +110,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = _parser().parse_args(argv)
     try:
-        if args.command == "features":
-            return _features(args)
-        if args.command == "sys-info":
-            return _sys_info()
-        if args.verb == "build":
-            return _build(args)
-        archive = load_archive(args.archive or default_archive_path())
-        return _eval(archive, args.json) if args.verb == "eval" else _classify(archive, args)
+        status = _run(args)
+        sys.stdout.flush()  # here, so that a closed pipe is met inside the try
+        return status
     except (MocapError, ValueError, OSError) as exc:
         if isinstance(exc, BrokenPipeError):  # the reader left (`| head`): stop quietly
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
         print(f"mocap-stream: error: {exc}", file=sys.stderr)
         return 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.command == "features":
+        return _features(args)
+    if args.command == "sys-info":
+        return _sys_info()
+    if args.verb == "build":
+        return _build(args)
+    archive = load_archive(args.archive or default_archive_path())
+    return _eval(archive, args.json) if args.verb == "eval" else _classify(archive, args)
 
 
 def _each_clip(
@@ -160,17 +166,27 @@ def _features(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    notice = args.notice.read_text(encoding="utf-8") if args.notice else ""
-    if not args.out.parent.is_dir():  # say so before the clips are computed, not after
-        raise FileNotFoundError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    notice = _read_notice(args.notice) if args.notice else ""
+    # Say so before the clips are computed, not after.
+    if args.out.is_dir() or not os.access(args.out.parent, os.W_OK):
+        raise ArchiveError(f"--out {args.out}: not a file in an existing, writable folder")
     archive = build_archive(
         args.folder, _params(args), notice=notice, jobs=args.jobs, progress=progress_bar
     )
-    write_archive(archive, args.out)
     for failure in archive["failed"]:
         print(f"mocap-stream: skipped: {failure['error']}", file=sys.stderr)
+    if not archive["clips"]:
+        raise ArchiveError(f"{args.folder}: no clip could be computed; nothing written")
+    write_archive(archive, args.out)
     print(f"{args.out}: {len(archive['clips'])} clips, {len(archive['failed'])} failed")
     return 1 if archive["failed"] else 0
+
+
+def _read_notice(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArchiveError(f"--notice {path}: not UTF-8 text: {exc}") from exc
 
 
 def _eval(archive: Archive, as_json: bool) -> int:

@@ -11,6 +11,7 @@ Shapes: positions ``(n_frames, n_roles, 3)`` (see :mod:`mocap_stream.speed`), pe
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -44,21 +45,29 @@ class FeatureParams:
     fs_hz: float | None = None
 
     def __post_init__(self) -> None:
+        # Numpy scalars are welcome; they are stored as Python numbers so the params print as JSON.
         for name, high in (("k1", math.inf), ("k2", math.inf), ("sigma_s", 1.0)):
             value = getattr(self, name)
             if not (_is_number(value) and 0 <= value <= high):
                 raise ValueError(f"{name}={value!r} must be a finite number from 0 to {high}")
-        if not isinstance(self.trim, bool):
+            object.__setattr__(self, name, float(value))
+        if not isinstance(self.trim, bool | np.bool_):
             raise ValueError(f"trim={self.trim!r} must be true or false")
-        if self.fs_hz is not None and not (_is_number(self.fs_hz) and 0 < self.fs_hz <= 1e4):
-            raise ValueError(f"fs_hz={self.fs_hz!r} must be a rate in Hz > 0 and <= 10000, or None")
+        object.__setattr__(self, "trim", bool(self.trim))
+        if self.fs_hz is not None:
+            if not (_is_number(self.fs_hz) and 0 < self.fs_hz <= sp.MAX_RATE_HZ):
+                raise ValueError(
+                    f"fs_hz={self.fs_hz!r} must be a rate in Hz > 0 and <= 10000, or None"
+                )
+            object.__setattr__(self, "fs_hz", float(self.fs_hz))
 
     def as_dict(self) -> dict[str, float | bool | None]:
         return asdict(self)
 
 
 def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    return real and math.isfinite(value)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -144,7 +153,14 @@ def speed_signal(
         if times_s.shape != (n_frames,):
             raise ValueError(f"times_s has shape {times_s.shape}, expected ({n_frames},)")
         step_s = np.diff(times_s)
-        fs_hz = fs_hz or 1.0 / float(np.median(step_s))
+        if fs_hz is None:
+            median_step_s = float(np.median(step_s))
+            if not median_step_s >= 1 / sp.MAX_RATE_HZ:
+                raise FeatureError(
+                    f"timestamps {median_step_s:g} s apart (median): more than "
+                    f"{sp.MAX_RATE_HZ:g} Hz, or not increasing"
+                )
+            fs_hz = 1.0 / median_step_s
     if pelvis_rotation is None:
         pelvis_rotation = sp.estimate_pelvis_rotation(positions)
     height = sp.body_height(positions)

@@ -281,6 +281,8 @@ def load_joint_map(path: str | Path) -> dict[str, str]:
         raise SkeletonError(f"{path}: cannot read joint map: {exc.strerror}") from exc
     except json.JSONDecodeError as exc:
         raise SkeletonError(f"{path}:{exc.lineno}: joint map is not valid JSON: {exc.msg}") from exc
+    except (UnicodeDecodeError, RecursionError) as exc:
+        raise SkeletonError(f"{path}: joint map is not UTF-8 JSON of sane depth: {exc}") from exc
     if not isinstance(data, dict) or not all(
         isinstance(k, str) and isinstance(v, str) for k, v in data.items()
     ):

@@ -67,7 +67,9 @@ class SpeedSpectrum:
 def intensity(psd: np.ndarray, freqs_hz: np.ndarray, *, k1: float = 2.0) -> float:
     """q_I = ln(sum_m P(m) f_m^k1 df), with 0^0 = 1. Arrays of shape (n_bins,)."""
     df_hz = freqs_hz[1] - freqs_hz[0]
-    return _log_positive(np.sum(psd * freqs_hz**k1) * df_hz, "intensity")
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge k1 overflows: said below
+        total = np.sum(psd * freqs_hz**k1) * df_hz
+    return _log_positive(total, "intensity")
 
 
 def complexity(psd: np.ndarray, freqs_hz: np.ndarray, *, k2: float = 1.0) -> float:
@@ -80,10 +82,14 @@ def complexity(psd: np.ndarray, freqs_hz: np.ndarray, *, k2: float = 1.0) -> flo
     c1 = (psd[2:] - psd[:-2]) / (2.0 * df_hz)
     c2 = (psd[2:] - 2.0 * psd[1:-1] + psd[:-2]) / df_hz**2
     curvature = np.abs(c2) / (1.0 + c1**2) ** 1.5
-    return _log_positive(np.sum(curvature * freqs_hz[1:-1] ** k2) * df_hz, "complexity")
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge k2 overflows: said below
+        total = np.sum(curvature * freqs_hz[1:-1] ** k2) * df_hz
+    return _log_positive(total, "complexity")
 
 
 def _log_positive(total: float, what: str) -> float:
+    if not np.isfinite(total):
+        raise FeatureError(f"{what} sum overflows: the frequency weight is too large")
     if not total > 0:
         raise FeatureError(f"{what} sum is {total}: the speed has no power (nothing moves)")
     return float(np.log(total))

@@ -22,6 +22,8 @@ from .skeleton import ANKLES, HEAD, HIP_L, HIP_R, KNEES, NECK, PELVIS, PRINCIPAL
 
 LEAD_IN_RATIO = 5.0  # a first raw speed sample above this x median is a reference-pose jump
 LEAD_IN_MAX_FRAMES = 5
+MAX_SIGMA_SAMPLES = 500.0  # a wider Gaussian (8 sigma = 4000 taps) is a mistake, and slow
+MAX_RATE_HZ = 1e4
 
 
 def body_height(positions: np.ndarray) -> float:
@@ -150,6 +152,11 @@ def smooth(positions: np.ndarray, dt_s: float, *, sigma_s: float) -> np.ndarray:
         raise ValueError(f"{sigma_s=} must be a finite number of seconds >= 0")
     if sigma_s == 0:
         return positions
+    if sigma_s / dt_s > MAX_SIGMA_SAMPLES:
+        raise FeatureError(
+            f"{sigma_s=} at {1 / dt_s:g} Hz is {sigma_s / dt_s:g} samples; at most "
+            f"{MAX_SIGMA_SAMPLES:g} (lower sigma_s or fs_hz)"
+        )
     return np.asarray(
         gaussian_filter1d(positions, sigma=sigma_s / dt_s, axis=0, mode="nearest", truncate=4.0)
     )

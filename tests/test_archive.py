@@ -187,3 +187,40 @@ def test_an_internal_error_in_one_clip_is_recorded(
         "source": "a/b.bvh",
         "error": f"{tmp_path / 'a/b.bvh'}: internal error: ZeroDivisionError('planted')",
     }
+
+
+def test_manifest_duplicates_and_byte_order_mark(tmp_path: Path) -> None:
+    root = make_dataset(tmp_path / "data")
+    manifest = root / "MANIFEST.tsv"
+    manifest.write_text("\ufeffpath\tcategory\nslow/clip0.bvh\ta\nslow/clip1.bvh\ta\n")
+    assert [c.category for c in dataset_clips(root)] == ["a", "a"]
+    manifest.write_text("path\tcategory\nslow/clip0.bvh\ta\nslow/clip0.bvh\tb\n")
+    with pytest.raises(ArchiveError, match=r"MANIFEST\.tsv:3: slow/clip0\.bvh is listed again"):
+        dataset_clips(root)
+    manifest.write_bytes(b"path\tcategory\n\xff\ta\n")
+    with pytest.raises(ArchiveError, match=r"MANIFEST\.tsv: not UTF-8 text"):
+        dataset_clips(root)
+
+
+@pytest.mark.parametrize(("content", "match"), [
+    (b"[" * 100000 + b"]" * 100000, "archive is not UTF-8 JSON of sane depth"),
+    (b'{"format": "\xff"}', "archive is not UTF-8 JSON of sane depth"),
+])  # fmt: skip
+def test_load_refuses_undecodable_files(tmp_path: Path, content: bytes, match: str) -> None:
+    path = tmp_path / "odd.json"
+    path.write_bytes(content)
+    with pytest.raises(ArchiveError, match=match):
+        load_archive(path)
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda a: a["clips"][0].update(n_frames=True), r"\[0\]\.n_frames must be a whole number"),
+    (lambda a: a.update(dataset=3), "field 'dataset' must be a string"),
+])  # fmt: skip
+def test_load_checks_types_strictly(tmp_path: Path, edit: Any, match: str) -> None:
+    data = json.loads(default_archive_path().read_text())
+    edit(data)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ArchiveError, match=match):
+        load_archive(path)

@@ -133,6 +133,12 @@ def _error(text: str) -> BvhError:
         ),
         (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 1e-320"), 18, "between 0.0001"),
         (lambda t: t.replace("Frames: 2", "Frames: ²"), 17, "Frames: '²' is not a whole number"),
+        (
+            lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: 0.01_6"),
+            18,
+            "'0.01_6' is not a",
+        ),
+        (lambda t: t.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0 ١"), 20, "'١' is not a number"),
         (lambda t: t.replace("CHANNELS 3", "CHANNELS ³"), 9, "channel count '³' is not a whole"),
         (lambda t: t.replace("MOTION", "MOTIONS"), 16, "expected ROOT, JOINT, End Site"),
         (
@@ -192,3 +198,10 @@ def test_reads_every_shared_clip(path: Path | None) -> None:
     assert sum(1 for c in bvh.channels if c) == int(row["joints"])
     assert bvh.frame_time_s == float(row["frame_time"])
     assert np.isfinite(bvh.motion).all()
+
+
+def test_latin1_names_keep_their_non_ascii_bytes(tmp_path: Path) -> None:
+    # 0x85 and 0xA0 are white space to str.split() once decoded as Latin-1; not to the reader.
+    path = tmp_path / "latin1.bvh"
+    path.write_bytes(TWO_JOINTS.replace("Spine", "Spine\x85X\xa0Y").encode("latin-1"))
+    assert read_bvh(path).joint_names[1] == "mixamorig:Spine\x85X\xa0Y"

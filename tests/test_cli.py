@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -114,6 +115,9 @@ def test_archive_build_eval_classify(tmp_path: Path, capsys: pytest.CaptureFixtu
     fast_q_i = [c["q_I"] for c in archive.clips if c["category"] == "fast"]
     assert report["per_category"]["fast"]["q_I_mean"] == pytest.approx(sum(fast_q_i) / 3)
     assert report["per_category"]["fast"]["q_I_sd"] == pytest.approx(float(np.std(fast_q_i)))
+    slow_q_c = [c["q_C"] for c in archive.clips if c["category"] == "slow"]
+    assert report["per_category"]["slow"]["q_C_mean"] == pytest.approx(float(np.mean(slow_q_c)))
+    assert report["per_category"]["slow"]["q_C_sd"] == pytest.approx(float(np.std(slow_q_c)))
 
     probe = tmp_path / "probe.bvh"
     probe.write_text(bvh_text(freq_hz=2.4, seed=9))
@@ -149,7 +153,7 @@ def test_version_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert info.value.code == 0 and capsys.readouterr().out.startswith("mocap-stream ")
     with pytest.raises(SystemExit) as info:
         main(["archive", "build", "x", "--out", "y.json", "--jobs", "0"])
-    assert info.value.code == 2 and "--jobs: 0 must be >= 1" in capsys.readouterr().err
+    assert info.value.code == 2 and "--jobs: 0 must be from 1 to 256" in capsys.readouterr().err
 
 
 def test_build_checks_files_before_computing(
@@ -159,7 +163,9 @@ def test_build_checks_files_before_computing(
     out = tmp_path / "no" / "archive.json"
     assert main(["archive", "build", str(root), "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert f"--out {out}: folder {out.parent} does not exist" in err and "Traceback" not in err
+    assert f"--out {out}: not a file in an existing, writable folder" in err
+    assert main(["archive", "build", str(root), "--out", str(tmp_path)]) == 1
+    assert "not a file in an existing, writable folder" in capsys.readouterr().err
     assert main(["archive", "build", str(root), "--out", "a.json", "--notice", "none.txt"]) == 1
     assert "No such file or directory: 'none.txt'" in capsys.readouterr().err
 
@@ -214,3 +220,38 @@ def test_an_internal_error_in_one_file_spares_the_others(
     out, err = capsys.readouterr()
     assert f"{clips[0]}: internal error: RuntimeError('planted')" in err
     assert out.startswith(f"{clips[1]}: q_I=")
+
+
+def test_a_build_where_every_clip_fails_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "data" / "only").mkdir(parents=True)
+    (tmp_path / "data" / "only" / "broken.bvh").write_text("HIERARCHY\n")
+    out = tmp_path / "a.json"
+    assert main(["archive", "build", str(tmp_path / "data"), "--out", str(out)]) == 1
+    assert "no clip could be computed; nothing written" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_huge_frequency_weight_is_a_clear_error(
+    clips: list[Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["features", "--json", "--k1", "1000", str(clips[0])]) == 1
+    captured = capsys.readouterr()
+    assert "intensity sum overflows" in captured.err and captured.out == ""
+
+
+@pytest.mark.parametrize(
+    "command", [["archive", "eval"], ["archive", "eval", "--json"], ["sys-info"]]
+)
+def test_output_into_a_closed_pipe_ends_quietly(command: list[str]) -> None:
+    with subprocess.Popen(
+        [sys.executable, "-m", "mocap_stream", *command],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": ""},  # buffered, as in a user's shell
+    ) as process:  # fmt: skip
+        assert process.stdout is not None and process.stderr is not None
+        process.stdout.close()  # like `| true`
+        err = process.stderr.read()
+        process.wait(timeout=TIMEOUT_S)
+    assert err == ""

@@ -87,6 +87,7 @@ def test_still_figure_is_a_feature_error() -> None:
     ({"k2": True}, "k2=True must be a finite number"),
     ({"trim": "no"}, "trim='no' must be true or false"),
     ({"fs_hz": 0.0}, r"fs_hz=0.0 must be a rate in Hz > 0 and <= 10000, or None"),
+    ({"fs_hz": 20000.0}, r"fs_hz=20000.0 must be a rate in Hz > 0 and <= 10000, or None"),
 ])  # fmt: skip
 def test_parameters_are_validated(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -107,3 +108,13 @@ def test_inputs_are_validated() -> None:
         clip_point(positions, dt_s=-0.1)
     with pytest.raises(ValueError, match=r"times_s has shape \(3,\), expected \(50,\)"):
         clip_point(positions, times_s=np.arange(3.0))
+    with pytest.raises(FeatureError, match="timestamps 0 s apart .median.: more than 10000 Hz"):
+        clip_point(positions, times_s=np.zeros(50))
+
+
+def test_numpy_scalars_are_stored_as_python_numbers() -> None:
+    params = FeatureParams(
+        k1=np.float32(2), k2=np.int64(1), trim=np.bool_(False), fs_hz=np.float64(30)
+    )
+    assert params == FeatureParams(k1=2.0, k2=1.0, trim=False, fs_hz=30.0)
+    assert [type(v) for v in params.as_dict().values()] == [float, float, float, bool, float]

@@ -104,3 +104,10 @@ def test_joint_map_errors(tmp_path: Path) -> None:
     bad.write_text('["pelvis"]')
     with pytest.raises(SkeletonError, match="must be a JSON object of role -> joint name strings"):
         load_joint_map(bad)
+
+
+def test_deep_joint_map_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "deep.json"
+    path.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(SkeletonError, match=r"deep\.json: joint map is not UTF-8 JSON of sane"):
+        load_joint_map(path)

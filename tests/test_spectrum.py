@@ -140,3 +140,12 @@ def test_spectrum_rejects_bad_configuration(n: int, dt: float, error: type, matc
 def test_psd_rejects_wrong_length() -> None:
     with pytest.raises(ValueError, match=r"speed has shape \(4,\), expected \(5,\)"):
         SpeedSpectrum(5, 0.1).psd(np.ones(4))
+
+
+def test_overflowing_weight_is_a_feature_error() -> None:
+    spectrum = SpeedSpectrum(100, 0.01)
+    psd = spectrum.psd(np.sin(np.arange(100.0)))
+    with pytest.raises(FeatureError, match="intensity sum overflows"):
+        intensity(psd, spectrum.freqs_hz, k1=1000)
+    with pytest.raises(FeatureError, match="complexity sum overflows"):
+        complexity(psd, spectrum.freqs_hz, k2=1000)

@@ -160,3 +160,10 @@ def test_estimated_pelvis_rotation_against_bvh_rotation_on_real_clips() -> None:
     assert np.median(deviation) < 5.0
     assert np.median(shift_q_i) < 0.15
     assert np.median(shift_q_c) < 0.15
+
+
+def test_smooth_refuses_an_absurdly_wide_kernel() -> None:
+    with pytest.raises(
+        FeatureError, match=r"sigma_s=1.0 at 10000 Hz is 10000 samples; at most 500"
+    ):
+        sp.smooth(np.zeros((10, 1, 3)), 1e-4, sigma_s=1.0)
