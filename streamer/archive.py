@@ -27,6 +27,7 @@ import numpy as np
 from .clips import bvh_features
 from .errors import ArchiveError, MocapError
 from .features import FeatureParams
+from .jsonfile import read_json
 
 FORMAT = "mocap-stream-archive"
 VERSION = 1
@@ -227,14 +228,7 @@ class Archive:
 
 def load_archive(path: Path) -> Archive:
     """Read and check an archive file; errors name the file and the field."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ArchiveError(f"{path}: cannot read archive: {exc.strerror}") from exc
-    except json.JSONDecodeError as exc:
-        raise ArchiveError(f"{path}:{exc.lineno}: archive is not valid JSON: {exc.msg}") from exc
-    except (UnicodeDecodeError, RecursionError) as exc:
-        raise ArchiveError(f"{path}: archive is not UTF-8 JSON of sane depth: {exc}") from exc
+    data = read_json(path, "archive", ArchiveError)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ArchiveError(f"{path}: field 'format' must be {FORMAT!r}")
     if data.get("version") != VERSION:

@@ -14,13 +14,13 @@ joint name).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SkeletonError
+from .jsonfile import read_json
 
 ROLES = (
     "pelvis", "hip_l", "hip_r",
@@ -275,14 +275,7 @@ def _role_map(
 
 def load_joint_map(path: str | Path) -> dict[str, str]:
     """Read a joint-map JSON file (role -> joint name)."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise SkeletonError(f"{path}: cannot read joint map: {exc.strerror}") from exc
-    except json.JSONDecodeError as exc:
-        raise SkeletonError(f"{path}:{exc.lineno}: joint map is not valid JSON: {exc.msg}") from exc
-    except (UnicodeDecodeError, RecursionError) as exc:
-        raise SkeletonError(f"{path}: joint map is not UTF-8 JSON of sane depth: {exc}") from exc
+    data = read_json(path, "joint map", SkeletonError)
     if not isinstance(data, dict) or not all(
         isinstance(k, str) and isinstance(v, str) for k, v in data.items()
     ):

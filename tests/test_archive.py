@@ -98,6 +98,8 @@ def test_dataset_errors(tmp_path: Path) -> None:
     (lambda a: a["params"].update(trim="no"), "field 'params' is invalid: trim='no'"),
     (lambda a: a.pop("attribution"), "field 'attribution' must be a string"),
     (lambda a: a.update(failed=None), "field 'failed' must be a list"),
+    (lambda a: a["clips"][0].update(n_frames=True), r"\[0\]\.n_frames must be a whole number"),
+    (lambda a: a.update(dataset=3), "field 'dataset' must be a string"),
 ])  # fmt: skip
 def test_load_names_the_bad_field(tmp_path: Path, edit: Any, match: str) -> None:
     data = json.loads(default_archive_path().read_text())
@@ -209,18 +211,5 @@ def test_manifest_duplicates_and_byte_order_mark(tmp_path: Path) -> None:
 def test_load_refuses_undecodable_files(tmp_path: Path, content: bytes, match: str) -> None:
     path = tmp_path / "odd.json"
     path.write_bytes(content)
-    with pytest.raises(ArchiveError, match=match):
-        load_archive(path)
-
-
-@pytest.mark.parametrize(("edit", "match"), [
-    (lambda a: a["clips"][0].update(n_frames=True), r"\[0\]\.n_frames must be a whole number"),
-    (lambda a: a.update(dataset=3), "field 'dataset' must be a string"),
-])  # fmt: skip
-def test_load_checks_types_strictly(tmp_path: Path, edit: Any, match: str) -> None:
-    data = json.loads(default_archive_path().read_text())
-    edit(data)
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(data))
     with pytest.raises(ArchiveError, match=match):
         load_archive(path)
