@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
-import math
 import os
 import sys
 from collections.abc import Callable
@@ -26,7 +25,7 @@ import numpy as np
 
 from .clips import bvh_features
 from .errors import ArchiveError, MocapError
-from .features import FeatureParams
+from .features import FeatureParams, is_finite_number
 from .jsonfile import read_json
 
 FORMAT = "mocap-stream-archive"
@@ -37,10 +36,6 @@ def _is_count(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _is_trim(value: object) -> bool:
     return value is None or (
         isinstance(value, list) and len(value) == 2 and all(_is_count(v) for v in value)
@@ -49,7 +44,7 @@ def _is_trim(value: object) -> bool:
 
 _TEXT = (lambda v: isinstance(v, str), "a string")
 _COUNT = (_is_count, "a whole number >= 0")
-_NUMBER = (_is_number, "a finite number")
+_NUMBER = (is_finite_number, "a finite number")
 # Each clip entry's fields (docs/archive-format.md), with the check load_archive applies.
 _CLIP_CHECKS: dict[str, tuple[Callable[[object], bool], str]] = {
     "id": _TEXT, "category": _TEXT, "source": _TEXT, "sha256": _TEXT,

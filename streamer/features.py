@@ -48,14 +48,14 @@ class FeatureParams:
         # Numpy scalars are welcome; they are stored as Python numbers so the params print as JSON.
         for name, high in (("k1", math.inf), ("k2", math.inf), ("sigma_s", 1.0)):
             value = getattr(self, name)
-            if not (_is_number(value) and 0 <= value <= high):
+            if not (is_finite_number(value) and 0 <= value <= high):
                 raise ValueError(f"{name}={value!r} must be a finite number from 0 to {high}")
             object.__setattr__(self, name, float(value))
         if not isinstance(self.trim, bool | np.bool_):
             raise ValueError(f"trim={self.trim!r} must be true or false")
         object.__setattr__(self, "trim", bool(self.trim))
         if self.fs_hz is not None:
-            if not (_is_number(self.fs_hz) and 0 < self.fs_hz <= sp.MAX_RATE_HZ):
+            if not (is_finite_number(self.fs_hz) and 0 < self.fs_hz <= sp.MAX_RATE_HZ):
                 raise ValueError(
                     f"fs_hz={self.fs_hz!r} must be a rate in Hz > 0 and <= 10000, or None"
                 )
@@ -65,7 +65,8 @@ class FeatureParams:
         return asdict(self)
 
 
-def _is_number(value: object) -> bool:
+def is_finite_number(value: object) -> bool:
+    """A finite real number, numpy scalars included; not a bool."""
     real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
     return real and math.isfinite(value)  # type: ignore[arg-type]
 
