@@ -47,9 +47,9 @@ def main() -> int:
     rows: dict[str, list[tuple[float, float, float, float]]] = defaultdict(list)
     for path in files:
         bvh = read_bvh(path)
-        world, rotations = forward_kinematics(bvh)
         roles = map_roles(bvh.joint_names)
-        positions, truth = world[:, roles.indices], rotations[:, roles.indices[PELVIS]]
+        world, rotations = forward_kinematics(bvh, rotations_of=[roles.indices[PELVIS]])
+        positions, truth = world[:, roles.indices], rotations[:, 0]
         angles = deviation_deg(truth, estimate_pelvis_rotation(positions))
         exact = clip_point(positions, dt_s=bvh.frame_time_s, pelvis_rotation=truth)
         approx = clip_point(positions, dt_s=bvh.frame_time_s)

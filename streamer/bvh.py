@@ -29,6 +29,7 @@ _WORDS = re.compile(r"[^ \t\n\r\f\v]+")
 _DECIMAL = re.compile(
     r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.A | re.I
 )
+_LONE_CR = re.compile(r"\r(?!\n)")
 FRAME_TIME_RANGE_S = (1e-4, 10.0)  # 10 kHz to 0.1 Hz: anything else is a damaged header
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
@@ -144,8 +145,11 @@ def parse_bvh(text: str, *, source: str = "<string>") -> Bvh:
     BvhError
         For any text that is not a complete, consistent BVH file.
     """
-    # Only CR, LF and CRLF end lines, so line numbers match what an editor shows.
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    # Only CR, LF and CRLF end lines, so line numbers match what an editor shows. A CRLF line
+    # keeps its CR, which is white space; only a lone CR costs a rewrite of the whole text.
+    if "\r" in text and _LONE_CR.search(text):
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    lines = text.split("\n")
     tokens = _Tokens(lines, source)
     nodes = _parse_hierarchy(tokens)
     if not tokens.motion_line:

@@ -60,12 +60,12 @@ def bvh_features(
     """
     bvh = read_bvh(path)
     roles = map_roles(bvh.joint_names, joint_map=joint_map, source=str(path))
-    positions, rotations = forward_kinematics(bvh)
+    positions, rotations = forward_kinematics(bvh, rotations_of=[roles.indices[PELVIS]])
     try:
         point = clip_point(
             positions[:, roles.indices],
             dt_s=bvh.frame_time_s,
-            pelvis_rotation=rotations[:, roles.indices[PELVIS]],
+            pelvis_rotation=rotations[:, 0],
             **params.as_dict(),  # type: ignore[arg-type]
         )
     except FeatureError as exc:

@@ -64,6 +64,19 @@ def test_old_mac_line_ends_and_byte_order_mark(tmp_path: Path) -> None:
     np.testing.assert_array_equal(read_bvh(path).motion, parse_bvh(TWO_JOINTS).motion)
 
 
+@pytest.mark.parametrize("line_end", ["\n", "\r\n", "\r", "mixed"])
+def test_line_numbers_count_cr_lf_and_crlf_alike(line_end: str) -> None:
+    damaged = TWO_JOINTS.replace("1 2 3 90 0 0 0 0 90", "1 2 x 90 0 0 0 0 90")
+    if line_end == "mixed":  # CRLF throughout, but one lone CR ends line 3
+        lines = damaged.split("\n")
+        text = "\r\n".join(lines[:2]) + "\r\n" + lines[2] + "\r" + "\r\n".join(lines[3:])
+    else:
+        text = damaged.replace("\n", line_end)
+    error = _error(text)
+    assert error.line == 19
+    assert "'x' is not a number" in str(error)
+
+
 def test_form_feed_does_not_shift_line_numbers() -> None:
     error = _error(
         TWO_JOINTS.replace("OFFSET 0 0 0", "OFFSET 0 0 0\f").replace("Frames: 2", "Frames: x")

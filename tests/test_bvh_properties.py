@@ -25,7 +25,8 @@ def _parses_or_documented_error(text: str) -> None:
         assert str(exc).startswith("fuzz.bvh")
         assert exc.line is None or exc.line >= 1
         return
-    positions, rotations = forward_kinematics(bvh)  # whatever parses can be posed
+    every_joint = range(len(bvh.joint_names))
+    positions, rotations = forward_kinematics(bvh, rotations_of=every_joint)  # whatever parses
     assert positions.shape == (bvh.n_frames, len(bvh.joint_names), 3)
     assert np.isfinite(positions).all() and np.isfinite(rotations).all()
     assert isinstance(bvh, Bvh)

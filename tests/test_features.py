@@ -16,9 +16,9 @@ from synthetic import bvh_text
 
 def _clip(**kwargs: float) -> tuple[np.ndarray, np.ndarray, float]:
     bvh = parse_bvh(bvh_text(**kwargs))  # type: ignore[arg-type]
-    world, rotations = forward_kinematics(bvh)
     roles = map_roles(bvh.joint_names)
-    return world[:, roles.indices], rotations[:, roles.indices[PELVIS]], bvh.frame_time_s
+    world, rotations = forward_kinematics(bvh, rotations_of=[roles.indices[PELVIS]])
+    return world[:, roles.indices], rotations[:, 0], bvh.frame_time_s
 
 
 def test_clip_point_follows_the_pinned_order_of_steps() -> None:

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mocap_stream.bvh import parse_bvh
-from mocap_stream.kinematics import forward_kinematics
+from mocap_stream.bvh import Bvh, parse_bvh, read_bvh
+from mocap_stream.kinematics import REPLACE_TOLERANCE, _cos_sin, forward_kinematics
+from scipy.spatial.transform import Rotation
 
+from conftest import require_shared, shared_clips
 from test_bvh import TWO_JOINTS
 
 
 def test_two_joint_positions_by_hand() -> None:
     # Frame 0: root at (1, 2, 3) turned 90 deg about Z; child (offset 15 x) turned 90 deg about X.
-    positions, rotations = forward_kinematics(parse_bvh(TWO_JOINTS))
+    positions, rotations = forward_kinematics(parse_bvh(TWO_JOINTS), rotations_of=[0, 1, 2])
     np.testing.assert_allclose(positions[0, 0], [1, 2, 3], atol=1e-12)
     # Rz90 (15, 0, 0) = (0, 15, 0)
     np.testing.assert_allclose(positions[0, 1], [1, 17, 3], atol=1e-12)
@@ -20,7 +22,21 @@ def test_two_joint_positions_by_hand() -> None:
     np.testing.assert_allclose(positions[0, 2], [1, 17, 5], atol=1e-12)
     # Frame 1: all angles zero, offsets add up along x and y.
     np.testing.assert_allclose(positions[1], [[1, 2, 3], [16, 2, 3], [16, 4, 3]], atol=1e-12)
+    rz90, rx90 = [[0, -1, 0], [1, 0, 0], [0, 0, 1]], [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    np.testing.assert_allclose(rotations[0, 0], rz90, atol=1e-15)
+    np.testing.assert_allclose(rotations[0, 1], np.matmul(rz90, rx90), atol=1e-15)
     np.testing.assert_allclose(rotations[0, 2], rotations[0, 1])  # End Site carries its parent's
+    np.testing.assert_allclose(rotations[1], np.broadcast_to(np.eye(3), (3, 3, 3)), atol=0)
+
+
+def test_rotations_come_in_the_order_asked() -> None:
+    bvh = parse_bvh(TWO_JOINTS)
+    _, every = forward_kinematics(bvh, rotations_of=[0, 1, 2])
+    positions, chosen = forward_kinematics(bvh, rotations_of=[2, 0, 2])
+    np.testing.assert_array_equal(chosen, every[:, [2, 0, 2]])
+    _, none = forward_kinematics(bvh)
+    assert none.shape == (bvh.n_frames, 0, 3, 3)
+    assert positions.shape == (bvh.n_frames, 3, 3)
 
 
 def test_rotation_channels_compose_in_listed_order() -> None:
@@ -59,7 +75,9 @@ Frame Time: 0.1
     [("X", "0 1 0", [0, 0, 1]), ("Y", "0 0 1", [1, 0, 0]), ("Z", "1 0 0", [0, 1, 0])],
 )
 def test_rotations_are_right_handed(axis: str, offset: str, expected: list[int]) -> None:
-    positions, rotations = forward_kinematics(parse_bvh(ONE_AXIS % (axis, offset)))
+    positions, rotations = forward_kinematics(
+        parse_bvh(ONE_AXIS % (axis, offset)), rotations_of=[0]
+    )
     np.testing.assert_allclose(positions[0, 1], expected, atol=1e-15)
     np.testing.assert_allclose(rotations[0, 0] @ rotations[0, 0].T, np.eye(3), atol=1e-15)
 
@@ -115,3 +133,65 @@ def test_replace_rule_boundary(mean_y: float) -> None:
     text = CHILD_WITH_POSITION % (f"0 {mean_y} 0", f"0 {mean_y} 0")
     positions, _ = forward_kinematics(parse_bvh(text))
     np.testing.assert_allclose(positions[0, 1], [0, 105 - 40 + mean_y, 0])
+
+
+def _joint_by_joint(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """An independent route: scipy's intrinsic Euler matrices, one joint at a time in file order.
+
+    Returns positions (n_frames, n_joints, 3) and rotations (n_frames, n_joints, 3, 3).
+    """
+    n_joints = len(bvh.joint_names)
+    positions = np.zeros((bvh.n_frames, n_joints, 3))
+    rotations = np.zeros((bvh.n_frames, n_joints, 3, 3))
+    for joint, parent in enumerate(bvh.parents):
+        start = bvh.channel_start[joint]
+        named = {name: bvh.motion[:, start + i] for i, name in enumerate(bvh.channels[joint])}
+        axes = "".join(name[0] for name in bvh.channels[joint] if name.endswith("rotation"))
+        local = np.broadcast_to(np.eye(3), (bvh.n_frames, 3, 3))
+        if axes:
+            angles = np.stack([named[f"{axis}rotation"] for axis in axes], axis=1)
+            local = Rotation.from_euler(axes, angles, degrees=True).as_matrix()
+        translation = bvh.offsets[joint] + np.zeros((bvh.n_frames, 3))
+        if any(name.endswith("position") for name in bvh.channels[joint]):
+            shift = np.stack([named.get(f"{a}position", np.zeros(bvh.n_frames)) for a in "XYZ"], 1)
+            offset = bvh.offsets[joint]
+            mean_gap = np.linalg.norm(shift.mean(axis=0) - offset)
+            replaces = parent >= 0 and mean_gap <= REPLACE_TOLERANCE * np.linalg.norm(offset)
+            translation = shift if replaces else offset + shift
+        if parent < 0:
+            positions[:, joint], rotations[:, joint] = translation, local
+        else:
+            above = rotations[:, parent]
+            positions[:, joint] = positions[:, parent] + np.einsum("fij,fj->fi", above, translation)
+            rotations[:, joint] = above @ local
+    return positions, rotations
+
+
+def test_every_shared_clip_against_scipy_euler_matrices() -> None:
+    require_shared()
+    for path in shared_clips():
+        bvh = read_bvh(path)
+        expected_positions, expected_rotations = _joint_by_joint(bvh)
+        every_joint = range(len(bvh.joint_names))
+        positions, rotations = forward_kinematics(bvh, rotations_of=every_joint)
+        scale = np.abs(expected_positions).max()
+        np.testing.assert_allclose(positions, expected_positions, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(rotations, expected_rotations, rtol=0, atol=1e-12)
+
+
+def test_rotations_of_a_joint_that_does_not_exist_is_an_error() -> None:
+    bvh = parse_bvh(TWO_JOINTS)
+    with pytest.raises(IndexError, match=r"joints are 0 to 2"):
+        forward_kinematics(bvh, rotations_of=[3])
+    with pytest.raises(IndexError, match=r"rotations_of \[-1\]"):
+        forward_kinematics(bvh, rotations_of=[-1])
+
+
+def test_half_angle_cosines_and_sines_match_numpy_to_a_few_ulp() -> None:
+    rng = np.random.default_rng(7)
+    edges = [0.0, -0.0, 90, -90, 180, -180, 270, 360, 1e-300, 1e-8, 179.9999999, 1e6, -3e5]
+    degrees = np.concatenate([edges, rng.uniform(-720, 720, 200_000 - len(edges))]).reshape(-1, 100)
+    cos, sin = _cos_sin(degrees)
+    assert cos.shape == sin.shape == degrees.shape
+    np.testing.assert_allclose(cos, np.cos(np.deg2rad(degrees)), rtol=0, atol=5e-16)
+    np.testing.assert_allclose(sin, np.sin(np.deg2rad(degrees)), rtol=0, atol=5e-16)

@@ -143,9 +143,9 @@ def test_estimated_pelvis_rotation_against_bvh_rotation_on_real_clips() -> None:
     deviation, shift_q_i, shift_q_c = [], [], []
     for path in chosen:
         bvh = read_bvh(path)
-        world, rotations = forward_kinematics(bvh)
         roles = map_roles(bvh.joint_names)
-        positions, truth = world[:, roles.indices], rotations[:, roles.indices[PELVIS]]
+        world, rotations = forward_kinematics(bvh, rotations_of=[roles.indices[PELVIS]])
+        positions, truth = world[:, roles.indices], rotations[:, 0]
         estimate = sp.estimate_pelvis_rotation(positions)
         offset = np.einsum("fji,fjk->fik", truth, estimate)  # truth^T estimate, ~constant
         u, _, vt = np.linalg.svd(offset.mean(axis=0))
