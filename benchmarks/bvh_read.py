@@ -179,7 +179,7 @@ def main() -> int:
         ratios[other] = theirs / ours
         print(
             f"{'mocap_stream vs ' + other:<24} {len(common):>6} {ours:>15.2f} {theirs:>9.2f} "
-            f"{ratios[other]:>6.1f}x"
+            f"{ratios[other]:>6.2f}x"
         )
 
     print(
@@ -206,7 +206,7 @@ def main() -> int:
 
     split_of_mocap_stream(sorted(seconds["pybvh"]), args.repeats)
     target = "met" if ratios["pybvh"] >= 2 else "NOT MET"
-    print(f"\nmocap_stream is {ratios['pybvh']:.1f}x faster than pybvh on read+FK", end="")
+    print(f"\nmocap_stream is {ratios['pybvh']:.2f}x faster than pybvh on read+FK", end="")
     print(f" (target at least 2x: {target})")
     return 0 if pybvh_worst <= PYBVH_TOLERANCE else 1
 
