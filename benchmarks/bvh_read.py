@@ -8,6 +8,8 @@ all-frames FK). Per library it prints the total over the files it reads, the spe
 files both libraries read, the files each library fails on, and the largest position difference
 from mocap_stream, max|a - b| / max|a| per file, with joints matched by name. pybvh and bvhio
 ignore the ROOT OFFSET (mocap_stream adds it, METHOD.md), so it is added to their positions first.
+Last, on the files pybvh reads, where the time goes: reading vs forward kinematics, for both
+mocap_stream (with numpy.loadtxt of the motion lines alone) and pybvh.
 
 Run from the repo root (needs the `bench` extra: pip install pybvh bvhio):
 
@@ -106,16 +108,29 @@ def motion_lines(path: Path) -> list[str]:
     return lines[start:]
 
 
-def split_of_mocap_stream(files: list[Path], repeats: int) -> None:
-    """Where mocap_stream's time goes: read (and numpy.loadtxt alone within it) vs FK."""
+def pybvh_posing_s(files: list[Path]) -> float:
+    """Seconds pybvh's node_positions takes on objects just read (one run)."""
+    fresh = [pybvh.read_bvh_file(path, world_up="+y") for path in files]
+    start = time.perf_counter()
+    for bvh in fresh:
+        bvh.node_positions()
+    return time.perf_counter() - start
+
+
+def split_of_time(files: list[Path], repeats: int) -> None:
+    """Where the time goes: read vs FK, for mocap_stream (and numpy.loadtxt alone) and pybvh."""
     blocks = [motion_lines(path) for path in files]
     parsed = [read_bvh(path) for path in files]
     read_s = best_of(lambda: [read_bvh(path) for path in files], repeats)
     loadtxt_s = best_of(lambda: [np.loadtxt(b, ndmin=2, comments=None) for b in blocks], repeats)
     fk_s = best_of(lambda: [forward_kinematics(bvh) for bvh in parsed], repeats)
-    print(f"\nmocap_stream on the {len(files)} files pybvh reads: read {read_s:.2f} s (of which")
-    print(f"numpy.loadtxt of its motion lines alone {loadtxt_s:.2f} s), forward kinematics", end="")
-    print(f" {fk_s:.2f} s")
+    print(f"\nOn the {len(files)} files pybvh reads, all files at once, best of {repeats}:")
+    print(f"mocap_stream: read {read_s:.2f} s (numpy.loadtxt of its motion lines alone", end="")
+    print(f" {loadtxt_s:.2f} s), forward kinematics {fk_s:.2f} s")
+    theirs_read_s = best_of(lambda: [pybvh.read_bvh_file(p, world_up="+y") for p in files], repeats)
+    # pybvh caches node_positions on the object, so each run poses freshly read objects
+    theirs_fk_s = min(pybvh_posing_s(files) for _ in range(repeats))
+    print(f"pybvh:        read {theirs_read_s:.2f} s, forward kinematics {theirs_fk_s:.2f} s")
 
 
 def main() -> int:
@@ -204,7 +219,7 @@ def main() -> int:
         for reason, n in Counter(failed.values()).most_common():
             print(f"  {n:>3} x {reason}")
 
-    split_of_mocap_stream(sorted(seconds["pybvh"]), args.repeats)
+    split_of_time(sorted(seconds["pybvh"]), args.repeats)
     target = "met" if ratios["pybvh"] >= 2 else "NOT MET"
     print(f"\nmocap_stream is {ratios['pybvh']:.2f}x faster than pybvh on read+FK", end="")
     print(f" (target at least 2x: {target})")
