@@ -99,8 +99,8 @@ def _cos_sin(degrees: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cosines and sines of angles in degrees, any shape; within 5e-16 of numpy's cos and sin.
 
     One tangent of the half angle gives both, cos = (1 - t^2) / (1 + t^2) and sin = 2t / (1 + t^2),
-    and numpy's tan with in-place arithmetic takes less than half the time of its cos and sin
-    (measured on the benchmark machine, 6.4 million angles: 34 ms against 87 ms).
+    and numpy's tan with in-place arithmetic takes about half the time of its cos and sin
+    (benchmarks/half_angle.py).
     """
     t = degrees * (np.pi / 360)
     np.tan(t, out=t)
