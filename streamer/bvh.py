@@ -132,7 +132,7 @@ def parse_bvh(text: str, *, source: str = "<string>") -> Bvh:
     Parameters
     ----------
     text : str
-        The whole file; LF or CRLF line ends, spaces or tabs.
+        The whole file; LF, CRLF or CR line ends, spaces or tabs.
     source : str
         Name used in error messages (the file path).
 

@@ -12,6 +12,7 @@ channels average to its OFFSET (within 20 % of |OFFSET|) the channels replace th
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 from itertools import groupby
 
@@ -43,8 +44,9 @@ def forward_kinematics(
         Global rotation of each joint asked for (an End Site carries its parent's).
     """
     n_joints, n_frames = len(bvh.joint_names), bvh.n_frames
-    if any(not 0 <= joint < n_joints for joint in rotations_of):
-        raise IndexError(f"rotations_of {list(rotations_of)}: joints are 0 to {n_joints - 1}")
+    asked = [operator.index(joint) for joint in rotations_of]
+    if any(not 0 <= joint < n_joints for joint in asked):
+        raise IndexError(f"rotations_of {asked}: joints are 0 to {n_joints - 1}")
     rotation_columns, position_columns = [], []
     for joint, channels in enumerate(bvh.channels):
         start = int(bvh.channel_start[joint])
@@ -56,14 +58,14 @@ def forward_kinematics(
     depth: list[int] = []
     for parent in bvh.parents.tolist():
         depth.append(depth[parent] + 1 if parent >= 0 else 0)
-    # Level order: by depth, then by rotation axes, so that the joints of one depth turned alike
-    # are one contiguous slice of a level's rotations and their angles evenly spaced rows.
+    # Level order: by depth, so that parents are final before their children; within a depth by
+    # rotation axes, only for speed: the joints turned alike are then one contiguous slice of the
+    # level's rotations, and their angles evenly spaced rows of cos and sin.
     order = sorted(range(n_joints), key=lambda joint: (depth[joint], axes[joint]))
     listed = [column for joint in order for column in rotation_columns[joint]]
     cos, sin = _cos_sin(bvh.motion.T[listed])  # (n_rotation_channels, n_frames), level order
     positions = np.empty((3, n_joints, n_frames))
-    kept: dict[int, np.ndarray] = {}
-    turned = np.empty((3, 3, 0, n_frames))  # global rotations of one level, in level order
+    kept: dict[int, np.ndarray] = {}  # copies, so that each level's rotations can be freed
     slot = np.empty(n_joints, dtype=np.intp)  # each joint's index within its level
     row = 0  # first row of the group's angles
     for _, level in groupby(order, key=lambda joint: depth[joint]):
@@ -72,6 +74,7 @@ def forward_kinematics(
         local = _local_translations(bvh, joints, [position_columns[j] for j in joints])
         if bvh.parents[joints[0]] < 0:
             positions[:, joints] = local
+            # global rotations of the level, in level order: the roots' start from the identity
             turned = np.zeros((3, 3, len(joints), n_frames))
             for i in range(3):
                 turned[i, i] = 1.0
@@ -90,8 +93,8 @@ def forward_kinematics(
                 rows = slice(row + step, row + count * n_axes, n_axes)
                 _turn(view, axis, cos[rows], sin[rows])
             first, row = first + count, row + count * n_axes
-        kept.update((j, turned[:, :, slot[j]].copy()) for j in rotations_of if j in joints)
-    rotations = np.array([kept[joint] for joint in rotations_of]).reshape(-1, 3, 3, n_frames)
+        kept.update((j, turned[:, :, slot[j]].copy()) for j in asked if j in joints)
+    rotations = np.array([kept[joint] for joint in asked]).reshape(len(asked), 3, 3, n_frames)
     return positions.transpose(2, 1, 0), rotations.transpose(3, 0, 1, 2)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from mocap_stream.bvh import Bvh, parse_bvh, read_bvh
@@ -195,3 +197,73 @@ def test_half_angle_cosines_and_sines_match_numpy_to_a_few_ulp() -> None:
     assert cos.shape == sin.shape == degrees.shape
     np.testing.assert_allclose(cos, np.cos(np.deg2rad(degrees)), rtol=0, atol=5e-16)
     np.testing.assert_allclose(sin, np.sin(np.deg2rad(degrees)), rtol=0, atol=5e-16)
+
+
+def _hand_made(roots: list[str], n_frames: int, seed: int = 3) -> Bvh:
+    """A BVH of the given ROOT blocks, with random angles and positions in every channel.
+
+    Each block is written in a compact form, ``NAME(CHANNELS...)[children]``, for example
+    ``"R(Xposition Zrotation)[A(Zrotation)[] B(Xrotation Yrotation)[]]"``; every joint without
+    children gets an End Site, and offsets are made up from the joint's place in the file.
+    """
+    tokens = re.findall(r"\w+(?:\([^)]*\))?|\[|\]", " ".join(roots))
+    lines, count, depth = ["HIERARCHY"], 0, 0
+    for k, token in enumerate(tokens):
+        if token == "[":
+            if tokens[k + 1] == "]":
+                lines += ["End Site", "{", f"OFFSET {k % 3} {1 + k % 2} 0.5", "}"]
+            continue
+        if token == "]":
+            lines.append("}")
+            depth -= 1
+            continue
+        name, _, listed = token.partition("(")
+        channels = listed.rstrip(")").split()
+        keyword = "ROOT" if depth == 0 else "JOINT"
+        lines += [f"{keyword} {name}", "{", f"OFFSET {1 + k % 4} {k % 3} {0.5 * k}"]
+        lines.append(f"CHANNELS {len(channels)} {' '.join(channels)}")
+        count += len(channels)
+        depth += 1
+    values = np.random.default_rng(seed).uniform(-180, 180, (n_frames, count))
+    lines += ["MOTION", f"Frames: {n_frames}", "Frame Time: 0.01"]
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in values]
+    return parse_bvh("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(
+    "roots",
+    [
+        # siblings turned alike about one or two axes share rows of angles two apart, or one
+        ["R(Xposition Yposition Zposition)[A(Zrotation)[] B(Zrotation)[] C(Zrotation)[]]"],
+        ["R(Zrotation)[A(Zrotation Xrotation)[] B(Zrotation Xrotation)[]]"],
+        # siblings with the same axes in different orders must not be turned alike
+        ["R(Yrotation)[A(Zrotation Xrotation Yrotation)[] B(Xrotation Yrotation Zrotation)[]]"],
+        # a second ROOT after a deep first one that ends in a shallow branch, so that the second
+        # root's depth is only right if it is counted from 0; position channels on a non-root joint
+        [
+            "R(Zrotation)[A(Xrotation)[B(Yrotation)[C(Xposition Zrotation)[]]] G()[]]",
+            "S(Xposition Yrotation)[D(Zrotation Yrotation)[E(Xrotation)[]] F()[]]",
+        ],
+    ],
+)
+def test_hand_made_hierarchies_against_scipy_euler_matrices(roots: list[str]) -> None:
+    bvh = _hand_made(roots, n_frames=5)
+    expected_positions, expected_rotations = _joint_by_joint(bvh)
+    every_joint = range(len(bvh.joint_names))
+    positions, rotations = forward_kinematics(bvh, rotations_of=every_joint)
+    np.testing.assert_allclose(positions, expected_positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rotations, expected_rotations, rtol=0, atol=1e-12)
+
+
+def test_zero_frames_pose_to_empty_arrays() -> None:
+    bvh = _hand_made(["R(Zrotation)[A(Xrotation)[]]"], n_frames=0)
+    positions, rotations = forward_kinematics(bvh, rotations_of=[1, 0])
+    assert positions.shape == (0, 3, 3)
+    assert rotations.shape == (0, 2, 3, 3)
+
+
+def test_replace_rule_holds_exactly_at_twenty_percent() -> None:
+    # mean -32 against OFFSET -40: the gap is 8, exactly 20 % of |OFFSET|, so the channels replace
+    text = CHILD_WITH_POSITION % ("0 -32 0", "0 -32 0")
+    positions, _ = forward_kinematics(parse_bvh(text))
+    np.testing.assert_allclose(positions[0, 1], [0, 105 - 32, 0])
