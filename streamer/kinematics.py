@@ -47,14 +47,15 @@ def forward_kinematics(
     asked = [operator.index(joint) for joint in rotations_of]
     if any(not 0 <= joint < n_joints for joint in asked):
         raise IndexError(f"rotations_of {asked}: joints are 0 to {n_joints - 1}")
-    rotation_columns, position_columns = [], []
+    rotation_columns, position_columns, axes = [], [], []
     for joint, channels in enumerate(bvh.channels):
         start = int(bvh.channel_start[joint])
-        rotation_columns.append([start + i for i, n in enumerate(channels) if n[1:] == "rotation"])
+        turns = [(n[0], start + i) for i, n in enumerate(channels) if n[1:] == "rotation"]
+        rotation_columns.append([column for _, column in turns])
+        axes.append("".join(axis for axis, _ in turns))
         position_columns.append(
             [(n[0], start + i) for i, n in enumerate(channels) if n[1:] == "position"]
         )
-    axes = ["".join(n[0] for n in channels if n[1:] == "rotation") for channels in bvh.channels]
     depth: list[int] = []
     for parent in bvh.parents.tolist():
         depth.append(depth[parent] + 1 if parent >= 0 else 0)
