@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -54,6 +54,7 @@ _CLIP_CHECKS: dict[str, tuple[Callable[[object], bool], str]] = {
     "q_I": _NUMBER, "q_C": _NUMBER,
 }  # fmt: skip
 CLIP_FIELDS = tuple(_CLIP_CHECKS)
+_FAILED = ("source", "error")  # the fields of each `failed` entry
 
 
 def default_archive_path() -> Path:
@@ -230,18 +231,30 @@ def load_archive(path: Path) -> Archive:
         raise ArchiveError(
             f"{path}: field 'version' is {data.get('version')!r}; this reader reads {VERSION}"
         )
+    written = data.get("params")
+    if not isinstance(written, dict):
+        raise ArchiveError(f"{path}: field 'params' must be an object")
+    # no defaults here: a point is only comparable under the parameters it was computed with
+    missing = [f.name for f in fields(FeatureParams) if f.name not in written]
+    if missing:
+        raise ArchiveError(f"{path}: field 'params' lacks {missing}")
     try:
-        params = FeatureParams(**data["params"])
-    except (KeyError, TypeError, ValueError) as exc:
+        params = FeatureParams(**written)
+    except (TypeError, ValueError) as exc:
         raise ArchiveError(f"{path}: field 'params' is invalid: {exc}") from exc
     for field in ("dataset", "attribution"):
         if not isinstance(data.get(field), str):
             raise ArchiveError(f"{path}: field {field!r} must be a string")
-    if not isinstance(data.get("failed"), list):
+    failed = data.get("failed")
+    if not isinstance(failed, list):
         raise ArchiveError(f"{path}: field 'failed' must be a list")
+    for i, entry in enumerate(failed):
+        if not (isinstance(entry, dict) and all(isinstance(entry.get(k), str) for k in _FAILED)):
+            raise ArchiveError(f"{path}: failed[{i}] must be an object with string {_FAILED}")
     clips = data.get("clips")
     if not isinstance(clips, list) or not clips:
         raise ArchiveError(f"{path}: field 'clips' must be a non-empty list")
+    first_index: dict[str, int] = {}  # of each clip id
     for i, clip in enumerate(clips):
         missing = [f for f in CLIP_FIELDS if not isinstance(clip, dict) or f not in clip]
         if missing:
@@ -251,4 +264,9 @@ def load_archive(path: Path) -> Archive:
                 raise ArchiveError(
                     f"{path}: clips[{i}].{field} must be {kind}, got {clip[field]!r}"
                 )
+        if clip["id"] in first_index:
+            raise ArchiveError(
+                f"{path}: clips[{i}].id {clip['id']!r} repeats clips[{first_index[clip['id']]}]"
+            )
+        first_index[clip["id"]] = i
     return Archive(path, params, clips, data)

@@ -8,6 +8,10 @@ n_joints
 n_channels
     Floats per motion line, the sum of all CHANNELS counts.
 
+White space: hierarchy tokens are split on ASCII white space only (a Latin-1 joint name may hold
+U+0085 or U+00A0); motion values on any white space (``str.isspace``), as ``numpy.loadtxt`` splits
+them, so that its fast path and the line scan behind it read a line alike.
+
 Every problem raises :class:`~mocap_stream.errors.BvhError` naming the source and the 1-based line.
 """
 
@@ -23,7 +27,7 @@ import numpy as np
 
 from .errors import BvhError
 
-# Tokens are separated by ASCII white space only: U+0085 or U+00A0 may sit inside Latin-1 names.
+# Hierarchy tokens: ASCII white space separates them (see the module docstring).
 _WORDS = re.compile(r"[^ \t\n\r\f\v]+")
 # What numpy's loadtxt accepts as a number; Python's float() also takes '1_0' and non-ASCII digits.
 _DECIMAL = re.compile(
@@ -31,6 +35,9 @@ _DECIMAL = re.compile(
 )
 _LONE_CR = re.compile(r"\r(?!\n)")
 FRAME_TIME_RANGE_S = (1e-4, 10.0)  # 10 kHz to 0.1 Hz: anything else is a damaged header
+# |OFFSET| and |motion value| above this are damage: far beyond any capture volume in any length
+# unit, or any angle in degrees; and the pelvis-relative positions would lose their precision.
+VALUE_LIMIT = 1e9
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
 
@@ -113,8 +120,9 @@ class _Tokens:
         value = _to_float(token)
         if value is None:
             raise self.error(f"{what} {token!r} is not a number", line)
-        if not math.isfinite(value):
-            raise self.error(f"{what} {token!r} is not finite", line)
+        why = _why_implausible(value)
+        if why:
+            raise self.error(f"{what} {token!r} {why}", line)
         return value
 
 
@@ -341,7 +349,7 @@ def _parse_motion(
             table = np.loadtxt(data_lines, dtype=np.float64, ndmin=2, comments=None)
     except (ValueError, UserWarning):
         table = None
-    if table is not None and table.shape == (n_frames, n_channels) and np.isfinite(table).all():
+    if table is not None and table.shape == (n_frames, n_channels) and _all_plausible(table):
         return table
     return _scan_motion(data_lines, first_line, n_frames, n_channels, source)
 
@@ -353,7 +361,7 @@ def _scan_motion(
     rows: list[list[float]] = []
     last_line = first_line - 1
     for number, line in enumerate(data_lines, start=first_line):
-        words = _WORDS.findall(line)
+        words = line.split()  # the white space numpy.loadtxt splits on
         if not words:
             continue
         last_line = number
@@ -372,11 +380,10 @@ def _scan_motion(
             bad = words[values.index(None)]
             raise BvhError(f"motion value {bad!r} is not a number", source=source, line=number)
         row = [value for value in values if value is not None]
-        if not all(math.isfinite(value) for value in row):
-            bad = next(
-                word for word, value in zip(words, row, strict=True) if not math.isfinite(value)
-            )
-            raise BvhError(f"motion value {bad!r} is not finite", source=source, line=number)
+        for word, value in zip(words, row, strict=True):
+            why = _why_implausible(value)
+            if why:
+                raise BvhError(f"motion value {word!r} {why}", source=source, line=number)
         rows.append(row)
     if len(rows) != n_frames:
         raise BvhError(
@@ -385,6 +392,21 @@ def _scan_motion(
             line=last_line,
         )
     return np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
+
+
+def _why_implausible(value: float) -> str | None:
+    """Why ``value`` cannot be an OFFSET or motion value, or None if it can."""
+    if not math.isfinite(value):
+        return "is not finite"
+    if abs(value) > VALUE_LIMIT:
+        return f"is beyond ±{VALUE_LIMIT:g} (no capture volume or angle is that large)"
+    return None
+
+
+def _all_plausible(table: np.ndarray) -> bool:
+    """What :func:`_why_implausible` accepts, for a whole array; NaN fails both comparisons."""
+    high = table.max(initial=-VALUE_LIMIT) <= VALUE_LIMIT
+    return bool(high and table.min(initial=VALUE_LIMIT) >= -VALUE_LIMIT)
 
 
 def _is_whole_number(word: str) -> bool:

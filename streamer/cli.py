@@ -55,10 +55,9 @@ def _params(args: argparse.Namespace) -> FeatureParams:
 
 
 def _job_count(text: str) -> int:
-    value = int(text)
-    if not 1 <= value <= 256:
-        raise argparse.ArgumentTypeError(f"{value} must be from 1 to 256")
-    return value
+    if not (text.isascii() and text.isdigit() and 1 <= int(text) <= 256):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number from 1 to 256")
+    return int(text)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -191,6 +190,11 @@ def _read_notice(path: Path) -> str:
 
 def _eval(archive: Archive, as_json: bool) -> int:
     points, labels = archive.points, archive.labels
+    if len(set(labels.tolist())) < 2:
+        raise ArchiveError(
+            f"{archive.path}: field 'clips' holds one category ({archive.clips[0]['category']!r}); "
+            "the DB index needs at least 2"
+        )
     raw, scaled = separation(points, labels), separation(zscore(points), labels)
     members = {c: points[labels == c] for c in raw.categories}
     report: dict[str, Any] = {

@@ -100,6 +100,13 @@ def test_dataset_errors(tmp_path: Path) -> None:
     (lambda a: a.update(failed=None), "field 'failed' must be a list"),
     (lambda a: a["clips"][0].update(n_frames=True), r"\[0\]\.n_frames must be a whole number"),
     (lambda a: a.update(dataset=3), "field 'dataset' must be a string"),
+    (lambda a: a.update(params={}), r"'params' lacks \['k1', 'k2', 'sigma_s', 'trim', 'fs_hz'\]"),
+    (lambda a: a["params"].pop("fs_hz"), r"field 'params' lacks \['fs_hz'\]"),
+    (lambda a: a.update(params=[2, 1]), "field 'params' must be an object"),
+    (lambda a: a["params"].update(window=3), "field 'params' is invalid: .*'window'"),
+    (lambda a: a["clips"].append(dict(a["clips"][5])), r"clips\[146\]\.id '.+' repeats clips\[5\]"),
+    (lambda a: a.update(failed=["x"]), r"failed\[0\] must be an object with string \('source', 'e"),
+    (lambda a: a.update(failed=[{"source": "a.bvh"}]), r"failed\[0\] must be an object"),
 ])  # fmt: skip
 def test_load_names_the_bad_field(tmp_path: Path, edit: Any, match: str) -> None:
     data = json.loads(default_archive_path().read_text())

@@ -121,6 +121,16 @@ def _error(text: str) -> BvhError:
             "'1e999' is not finite",
         ),
         (
+            lambda t: t.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 -1.0000001e9 0 0 0"),
+            20,
+            "'-1.0000001e9' is beyond ±1e+09 (no capture volume or angle is that large)",
+        ),
+        (
+            lambda t: t.replace("OFFSET 1.5e1 0 0", "OFFSET 1.5e1 2e9 0"),
+            8,
+            "OFFSET y '2e9' is beyond ±1e+09",
+        ),
+        (
             lambda t: t.replace("Frames: 2", "Frames: 3"),
             20,
             "'Frames: 3' but the motion block has 2 lines",
@@ -218,3 +228,22 @@ def test_latin1_names_keep_their_non_ascii_bytes(tmp_path: Path) -> None:
     path = tmp_path / "latin1.bvh"
     path.write_bytes(TWO_JOINTS.replace("Spine", "Spine\x85X\xa0Y").encode("latin-1"))
     assert read_bvh(path).joint_names[1] == "mixamorig:Spine\x85X\xa0Y"
+
+
+def test_values_at_the_limit_are_kept() -> None:
+    at_limit = TWO_JOINTS.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 -1e9 0 0 1e9").replace(
+        "OFFSET 1.5e1 0 0", "OFFSET 1.5e1 -1e9 0"
+    )
+    bvh = parse_bvh(at_limit)
+    assert bvh.motion[1, 5] == -1e9 and bvh.motion[1, 8] == 1e9 and bvh.offsets[1, 1] == -1e9
+
+
+@pytest.mark.parametrize("space", ["\xa0", "\x85", "\x1c", "\u3000"])
+def test_motion_values_split_on_any_white_space_on_both_paths(space: str) -> None:
+    # numpy.loadtxt reads the first text; a bad value on line 20 sends the second to the line
+    # scan, which must read line 19 as loadtxt does and name line 20.
+    spaced = TWO_JOINTS.replace("1 2 3 90 0 0 0 0 90", f"1 2 3{space}90 0 0 0 0 90")
+    np.testing.assert_array_equal(parse_bvh(spaced).motion, parse_bvh(TWO_JOINTS).motion)
+    error = _error(spaced.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0 x"))
+    assert error.line == 20
+    assert "'x' is not a number" in str(error)

@@ -139,6 +139,18 @@ def test_bad_archive_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "none.json: cannot read archive" in capsys.readouterr().err
 
 
+def test_eval_of_one_category_names_the_archive(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = json.loads(default_archive_path().read_text())
+    data["clips"] = [c for c in data["clips"] if c["category"] == "salsa"]
+    path = tmp_path / "salsa_only.json"
+    path.write_text(json.dumps(data))
+    assert main(["archive", "eval", str(path)]) == 1
+    message = f"{path}: field 'clips' holds one category ('salsa'); the DB index needs at least 2"
+    assert message in capsys.readouterr().err
+
+
 def test_console_script_and_sys_info() -> None:
     result = subprocess.run(
         [sys.executable, "-m", "mocap_stream", "sys-info"],
@@ -151,9 +163,11 @@ def test_version_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as info:
         main(["--version"])
     assert info.value.code == 0 and capsys.readouterr().out.startswith("mocap-stream ")
-    with pytest.raises(SystemExit) as info:
-        main(["archive", "build", "x", "--out", "y.json", "--jobs", "0"])
-    assert info.value.code == 2 and "--jobs: 0 must be from 1 to 256" in capsys.readouterr().err
+    for jobs in ("0", "abc", "2.5"):
+        with pytest.raises(SystemExit) as info:
+            main(["archive", "build", "x", "--out", "y.json", "--jobs", jobs])
+        message = f"argument --jobs: '{jobs}' must be a whole number from 1 to 256"
+        assert info.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_build_checks_files_before_computing(

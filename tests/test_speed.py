@@ -126,6 +126,19 @@ def test_smooth_is_the_pinned_gaussian() -> None:
         sp.smooth(x, 0.01, sigma_s=-1.0)
 
 
+def test_smooth_repeats_the_edge_samples() -> None:
+    # mode="nearest" (METHOD.md): beyond either end the signal holds its first or last value.
+    # Checked against a direct weighted sum over clipped indices, near the edges above all.
+    x = np.random.default_rng(3).normal(size=(30, 2, 3))
+    out = sp.smooth(x, 0.01, sigma_s=0.025)  # sigma = 2.5 samples, radius 10
+    lag = np.arange(-10, 11)
+    weights = np.exp(-0.5 * (lag / 2.5) ** 2)
+    weights /= weights.sum()
+    taken = np.clip(np.arange(30)[:, None] + lag, 0, 29)  # (30, 21) sample indices
+    expected = np.einsum("nk,nkjc->njc", np.broadcast_to(weights, taken.shape), x[taken])
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+
+
 def test_estimate_needs_separate_hips() -> None:
     positions = _standing(2)
     positions[:, ROLES.index("hip_r")] = positions[:, ROLES.index("hip_l")]
