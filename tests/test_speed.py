@@ -135,7 +135,7 @@ def test_smooth_repeats_the_edge_samples() -> None:
     weights = np.exp(-0.5 * (lag / 2.5) ** 2)
     weights /= weights.sum()
     taken = np.clip(np.arange(30)[:, None] + lag, 0, 29)  # (30, 21) sample indices
-    expected = np.einsum("nk,nkjc->njc", np.broadcast_to(weights, taken.shape), x[taken])
+    expected = np.einsum("k,nkjc->njc", weights, x[taken])
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
 
 
