@@ -556,7 +556,6 @@ def _view(args: argparse.Namespace) -> int:
     serving = serve_until_stopped(hub, options)
     try:
         asyncio.run(serving)
-    except KeyboardInterrupt:
-        print("mocap-stream: interrupted", file=sys.stderr)
+    except KeyboardInterrupt:  # the signal handler has said so on stderr
         return 130
     return 1 if failed else 0

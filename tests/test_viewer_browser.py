@@ -12,6 +12,7 @@ import os
 import signal
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -25,6 +26,7 @@ from mocap_stream.viewer.server import ViewerHub, start_viewer
 from conftest import REPO, TIMEOUT_S
 from synthetic import changing_bvh_text
 from viewer_helpers import (
+    CONFIG,
     demo_results,
     free_udp_port,
     page_port,
@@ -290,13 +292,21 @@ def test_a_foreign_page_cannot_open_the_socket(playwright_factory: Any) -> None:
 
 def test_the_token_guards_the_page_in_the_browser(playwright_factory: Any) -> None:
     async def test() -> None:
-        server = await start_viewer(shipped_hub(), port=0, token="abc")
+        server = await start_viewer(shipped_hub(), port=0, token="a&b c")
+        base = f"http://127.0.0.1:{server.port}"
         async with browser_page(playwright_factory) as page:
-            response = await page.goto(f"http://127.0.0.1:{server.port}/")
-            assert response.status == 403
+            for path in ("/", "/viewer.js", "/viewer.css", "/favicon.svg"):
+                assert (await page.goto(base + path)).status == 403
+            loaded: dict[str, int] = {}
+            page.on("response", lambda r: loaded.__setitem__(r.url.removeprefix(base), r.status))
             response = await page.goto(server.url)
             assert response.status == 200
-            await connected(page)
+            await connected(page)  # viewer.js ran, and opened the socket with the token
+            await until(page, "getComputedStyle(document.body).display === 'flex'")  # viewer.css
+            page_files = ("/", "/viewer.js", "/viewer.css")
+            assert [loaded.get(path + "?token=a%26b%20c") for path in page_files] == [200] * 3
+            assert all(status == 200 for status in loaded.values()), loaded
+            assert page.errors == []
         await server.close()
 
     run(test)
@@ -318,6 +328,34 @@ def test_stream_ids_with_markup_show_as_text(playwright_factory: Any) -> None:
             assert await page.evaluate("window.pwned") is None
             assert name in await page.text_content("#spectrum-stream")
             await shot(page, "markup-as-text")
+        await server.close()
+
+    run(test)
+
+
+def test_category_names_with_markup_show_as_text(playwright_factory: Any) -> None:
+    async def test() -> None:
+        name = '<img src=x onerror="window.pwned=1"><script>window.pwned=2</script>'
+        # the archive's "walk" renamed everywhere it is a category (clip ids are "walk/...")
+        scene = json.loads(json.dumps(archive_scene(SHIPPED)).replace('"walk"', json.dumps(name)))
+        assert sum(c["name"] == name for c in scene["categories"]) == 1
+        hub = ViewerHub(scene, config=CONFIG, max_gap_s=0.25)
+        server = await start_viewer(hub, port=0)
+        stream = "<b>dancer</b>"
+        async with browser_page(playwright_factory) as page:
+            await page.goto(server.url)
+            await connected(page)
+            await page.click("#view-toggle")  # whole clips: the legend and every clip's marker
+            results = [replace(r, nearest_category=name) for r in demo_results(stream, 10.0)[:4]]
+            await feed(hub, results)
+            await until(page, "Object.keys(mocapViewer.liveMarkers).length === 1")
+            assert f"{name} (25)" in await page.text_content("#legend")
+            assert f"nearest {name}" in await page.text_content("#streams li")
+            assert await page.evaluate("document.querySelectorAll('img, b').length") == 0
+            assert await page.evaluate("document.scripts.length") == 1  # viewer.js alone
+            assert await page.evaluate("window.pwned") is None
+            assert page.errors == []
+            await shot(page, "category-markup-as-text")
         await server.close()
 
     run(test)

@@ -286,7 +286,8 @@ def test_a_token_guards_the_page_and_the_socket() -> None:
         for target in (b"/", b"/index.html", b"/?token=wrong", b"/?token="):
             assert (await http_get(server.port, target))[0] == 403
         assert (await http_get(server.port, b"/?token=s3cret%20token"))[0] == 200
-        assert (await http_get(server.port, b"/viewer.js"))[0] == 200  # shipped code is public
+        assert (await http_get(server.port, b"/viewer.js"))[0] == 403  # every path (see security)
+        assert (await http_get(server.port, b"/viewer.js?token=s3cret%20token"))[0] == 200
         for query in ("", "?token=wrong", "?token=s3cret"):
             with pytest.raises(InvalidStatus) as refused:
                 await connect(ws_url(server, query))

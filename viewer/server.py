@@ -10,20 +10,26 @@ its latest-value slots (one per stream and message type), so it skips points ins
 queueing them. A page whose socket takes nothing for ``stall_s`` seconds is dropped.
 :func:`start_viewer` binds the port. Only this module touches sockets.
 
-Security: 127.0.0.1 by default; only the files shipped in ``static/`` are served (an allow-list
-of exact paths, so no encoding of ``..`` can name another file); a browser's websocket must come
-from the page's own origin (or one the user allows); with a token, the page and the socket both
-require ``?token=``.
+Security (docs/reliability.md): 127.0.0.1 by default; only GET; every request, for any path,
+passes one check (:meth:`Gate.refusal`): a Host naming the bound address (no DNS rebinding), an
+Origin, where a browser sends one, of the page's own (or one the user allows), and with a
+token, ``?token=`` (so nothing, not even which files exist, is shown without it). Only the files
+named in :data:`SHIPPED` are served, read once at start: an allow-list of exact paths, so no
+encoding of ``..``, no NUL and no file planted beside them can name another file. A page may
+send :data:`MAX_CONTROLS_PER_S` controls a second (bursts of :data:`CONTROL_BURST`) of at
+most 4 KiB; more closes that page only.
 """
 
 from __future__ import annotations
 
 import asyncio
 import hmac
+import re
 import socket
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib.resources import files
+from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, quote, urlsplit
 
@@ -50,6 +56,9 @@ SEND_BUFFER_BYTES = 16 * 1024  # per page, in the kernel and in websockets: a sh
 QUIET_S = 0.002
 MAX_WAIT_S = 0.010
 MAX_IGNORED = 50  # messages that are not controls, before the page is closed as abusive
+# A person clicks a few times a second; a page sending more is a program: it is closed.
+MAX_CONTROLS_PER_S = 20.0
+CONTROL_BURST = 40.0
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 CONTENT_TYPES = {
     ".html": "text/html; charset=utf-8",
@@ -69,13 +78,27 @@ SECURITY_HEADERS = (
 )  # fmt: skip
 
 
-def static_files() -> dict[str, tuple[bytes, str]]:
-    """The allow-list: URL path -> (body, content type) of every file shipped in ``static/``."""
+SHIPPED = ("index.html", "viewer.js", "viewer.css", "favicon.svg")  # the page, all of it
+PAGE_LINKS = re.compile(rb'(?P<attr>href|src)="(?P<name>[a-z]+\.[a-z]+)"')
+
+
+def static_files(token: str | None = None) -> dict[str, tuple[bytes, str]]:
+    """The allow-list: URL path -> (body, content type) of each file in :data:`SHIPPED`, read now
+    from the package's ``static/`` folder. With ``token``, the page's links to the other files
+    carry ``?token=`` too, as every path requires it."""
+    folder = files("mocap_stream.viewer") / "static"
     served: dict[str, tuple[bytes, str]] = {}
-    for entry in (files("mocap_stream.viewer") / "static").iterdir():
-        suffix = "." + entry.name.rsplit(".", 1)[-1]
-        if entry.is_file() and suffix in CONTENT_TYPES:
-            served["/" + entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
+    for name in SHIPPED:
+        served["/" + name] = (folder.joinpath(name).read_bytes(), CONTENT_TYPES[Path(name).suffix])
+    if token is not None:
+        query = b"?token=" + quote(token, safe="").encode()  # only [A-Za-z0-9_.~%-]: attribute-safe
+
+        def with_token(link: re.Match[bytes]) -> bytes:
+            name = link["name"]
+            return link[0] if name.decode() not in SHIPPED else link[0][:-1] + query + b'"'
+
+        page, content_type = served["/index.html"]
+        served["/index.html"] = (PAGE_LINKS.sub(with_token, page), content_type)
     served["/"] = served["/index.html"]
     return served
 
@@ -109,6 +132,29 @@ class Gate:
     token: str | None = None
     allow_origins: frozenset[str] = frozenset()
 
+    def refusal(self, request: Request) -> tuple[int, str] | None:
+        """Why ``request`` is refused, as (HTTP status, reason), or None: the one check that
+        every path passes (the path itself is looked up after it)."""
+        if request.method != "GET":
+            return 405, "Method Not Allowed: only GET"
+        host = request.headers.get("Host")
+        if not self.host_allowed(host):
+            return 403, "Forbidden: the Host header does not name this viewer"
+        if not self.origin_allowed(request.headers.get("Origin"), host):
+            return 403, "Forbidden: this page's origin is not allowed"
+        if not self.token_given(urlsplit(request.path).query):
+            return 403, "Forbidden: wrong or missing token"
+        return None
+
+    def host_allowed(self, host_header: str | None) -> bool:
+        """A loopback or named bind answers only to its own names (with or without the port),
+        so that a web page whose domain was pointed at this machine cannot read it; a wildcard
+        bind cannot know its names and takes any."""
+        if self.host in ("0.0.0.0", "::", ""):
+            return True
+        names = LOOPBACK_NAMES if is_loopback(self.host) else (_url_host(self.host),)
+        return host_header in {*names, *(f"{name}:{self.port}" for name in names)}
+
     def origin_allowed(self, origin: str | None, host_header: str | None) -> bool:
         """A browser always sends Origin; a program (no Origin) is let through to the token."""
         if origin is None or origin in self.allow_origins:
@@ -140,6 +186,8 @@ class _Page:
     paused: bool = False
     ignored: int = 0
     sending: bool = False  # its writer is inside a send
+    budget: float = CONTROL_BURST  # messages it may still send now (refilled with time)
+    budget_at_s: float = 0.0  # the loop's time the budget was counted at
 
     @property
     def ready(self) -> bool:
@@ -214,6 +262,7 @@ class ViewerHub(Sink):
         self._first_fresh_s = 0.0  # the loop's time of the oldest item waiting
         self.dropped_pages = 0  # stalled pages dropped so far
         self.ignored_messages = 0  # page messages that were not controls
+        self.closed_for_rate = 0  # pages closed for sending too many messages a second
 
     @property
     def n_pages(self) -> int:
@@ -310,8 +359,9 @@ class ViewerHub(Sink):
         writer = asyncio.create_task(self._write(page))
         try:
             async for message in connection:
-                if not self._control(page, message):
-                    await connection.close(1008, "only select, pause and resume are accepted")
+                refused = self._control(page, message)
+                if refused is not None:
+                    await connection.close(1008, refused)
         except ConnectionClosed:
             pass
         finally:
@@ -335,13 +385,20 @@ class ViewerHub(Sink):
                     return
             page.sending = False
 
-    def _control(self, page: _Page, message: str | bytes) -> bool:
-        """Apply a page's control; False once the page has sent too many other messages."""
+    def _control(self, page: _Page, message: str | bytes) -> str | None:
+        """Apply a page's control; the reason to close the page once it sends too many
+        messages, or too many that are not controls."""
+        now_s = asyncio.get_running_loop().time()
+        refill = (now_s - page.budget_at_s) * MAX_CONTROLS_PER_S
+        page.budget, page.budget_at_s = min(CONTROL_BURST, page.budget + refill) - 1, now_s
+        if page.budget < 0:
+            self.closed_for_rate += 1
+            return f"more than {MAX_CONTROLS_PER_S:g} messages a second"
         control = protocol.parse_control(message)
         if control is None:
             page.ignored += 1
             self.ignored_messages += 1
-            return page.ignored <= MAX_IGNORED
+            return None if page.ignored <= MAX_IGNORED else "only select, pause and resume"
         if control.kind == "select":
             page.selected = control.stream
             last = self._results.get(control.stream) if control.stream else None
@@ -353,7 +410,7 @@ class ViewerHub(Sink):
             page.paused = False
             for key, text in self._latest.items():
                 page.offer(key, text)
-        return True
+        return None
 
     async def close(self) -> None:
         """Close every page's socket (each page then reconnects with backoff)."""
@@ -417,25 +474,19 @@ async def start_viewer(
     OSError
         When the port cannot be bound; the message names host and port.
     """
-    served = static_files()
+    served = static_files(token)
     gates: list[Gate] = []
 
     def process_request(connection: ServerConnection, request: Request) -> Response | None:
-        gate = gates[0]
-        url = urlsplit(request.path)
+        refused = gates[0].refusal(request)
+        if refused is not None:
+            return connection.respond(refused[0], refused[1] + "\n")
+        path = urlsplit(request.path).path
         if request.headers.get("Upgrade", "").lower() == "websocket":
-            if url.path != SOCKET_PATH:
-                return connection.respond(404, "Not Found\n")
-            if not gate.origin_allowed(request.headers.get("Origin"), request.headers.get("Host")):
-                return connection.respond(403, "Forbidden: this page's origin is not allowed\n")
-            if not gate.token_given(url.query):
-                return connection.respond(403, "Forbidden: wrong or missing token\n")
-            return None
-        if url.path not in served:
+            return None if path == SOCKET_PATH else connection.respond(404, "Not Found\n")
+        if path not in served:
             return connection.respond(404, "Not Found\n")
-        if url.path in ("/", "/index.html") and not gate.token_given(url.query):
-            return connection.respond(403, "Forbidden: wrong or missing token\n")
-        return _file_response(*served[url.path])
+        return _file_response(*served[path])
 
     try:
         server = await serve(
