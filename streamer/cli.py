@@ -553,9 +553,8 @@ def _view(args: argparse.Namespace) -> int:
     ]
     hub = ViewerHub(archive_scene(archive, marks=tuple(marks)))
     options = ViewerOptions(args.host, args.port, args.token, tuple(args.allow_origin), args.open)
-    serving = serve_until_stopped(hub, options)
-    try:
-        asyncio.run(serving)
-    except KeyboardInterrupt:  # the signal handler has said so on stderr
-        return 130
+    stopped = asyncio.run(serve_until_stopped(hub, options))
+    if stopped is not None:
+        print(f"mocap-stream: {_STOP_WORDS[stopped]}", file=sys.stderr)
+        return 128 + stopped
     return 1 if failed else 0

@@ -294,7 +294,10 @@ def test_a_page_sending_too_much_is_closed_and_the_others_keep_their_points() ->
             assert got == [r.t_s for r in results]  # every point, in order, through the abuse
             assert (await abusive)[0] == 1008
             assert (await oversized)[0] == 1009
-            assert hub.closed_for_rate == 1 and hub.n_pages == 1
+            assert hub.closed_for_rate == 1
+            async with asyncio.timeout(TIMEOUT_S):
+                while hub.n_pages != 1:  # the oversized page's socket may be closing still
+                    await asyncio.sleep(0.01)
         # a person's pace, 10 clicks a second, is never closed
         assert await flood(server.port, b'{"type": "pause"}', 10.0, 3.0) == (None, 31)
         assert hub.closed_for_rate == 1

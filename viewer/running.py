@@ -10,7 +10,6 @@ prints to. The browser starts from a thread of its own, as some launchers wait u
 
 from __future__ import annotations
 
-import asyncio
 import os
 import signal
 import sys
@@ -97,12 +96,20 @@ async def viewer_running(
         await server.close()
 
 
+class _NothingLive:
+    """What ``view`` runs beside the page: no source, so nothing but the wait for a signal."""
+
+    async def run(self, sources: Sequence[Source], sinks: Sequence[Sink]) -> None:
+        return None
+
+
 async def serve_until_stopped(
     hub: ViewerHub, options: ViewerOptions, *, out: TextIO = sys.stdout
-) -> None:
-    """Serve the page with nothing live until cancelled (Ctrl-C)."""
+) -> signal.Signals | None:
+    """Serve the page with nothing live until SIGINT or SIGTERM; returns that signal. The
+    signal is taken on the event loop, so that it never lands inside a connection's task."""
     async with viewer_running(hub, options, out=out):
-        await asyncio.Future()
+        return await run_until_signal(_NothingLive(), [], [hub], until_signal=True)
 
 
 async def serve_engine(

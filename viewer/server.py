@@ -256,6 +256,8 @@ class ViewerHub(Sink):
         self._pages: set[_Page] = set()
         self._streams: dict[str, dict[str, str]] = {}
         self._latest: dict[tuple[str, str], str] = {}
+        self._hello: str | None = None  # the encoded hello, until the streams change
+        self._spectra: dict[str, tuple[Result, str]] = {}  # per stream: its last spectrum's text
         self._results: dict[str, Result] = {}
         self._fresh: dict[tuple[str, str], Result | StreamStatus] = {}  # put since the fan-out
         self._fan_out_at: asyncio.TimerHandle | None = None
@@ -275,11 +277,12 @@ class ViewerHub(Sink):
             self._streams[item.stream] = {
                 "stream": item.stream, "state": item.state, "reason": item.reason
             }  # fmt: skip
+            self._hello = None
         else:
             key = ("point", item.stream)
-            self._streams.setdefault(
-                item.stream, {"stream": item.stream, "state": "live", "reason": ""}
-            )
+            if item.stream not in self._streams:
+                self._streams[item.stream] = {"stream": item.stream, "state": "live", "reason": ""}
+                self._hello = None
             self._results[item.stream] = item
         self._fresh.pop(key, None)  # the newest goes last
         self._fresh[key] = item
@@ -325,21 +328,31 @@ class ViewerHub(Sink):
                     page.offer(key, texts[key])
 
     def _spectrum(self, result: Result) -> str:
+        """The spectrum message of ``result``, encoded once however many pages select it."""
+        cached = self._spectra.get(result.stream)
+        if cached is not None and cached[0] is result:
+            return cached[1]
         assert self.config is not None  # results come only from an engine, which has one
         message = protocol.spectrum_message(
             result, dt_s=self.config.dt_s, freqs_hz=self.config.spectrum.freqs_hz,
             k1=self.config.k1,
         )  # fmt: skip
-        return protocol.encode(message)
+        text = protocol.encode(message)
+        self._spectra[result.stream] = result, text
+        return text
 
     def hello(self) -> str:
-        message = protocol.hello_message(
-            config=self.config.as_dict() if self.config else None,
-            max_gap_s=self.max_gap_s,
-            archive=self.archive,
-            streams=list(self._streams.values()),
-        )
-        return protocol.encode(message)
+        """The hello as text, encoded again only after the streams changed (it holds the whole
+        archive: a page that connects again and again must not cost an encoding each time)."""
+        if self._hello is None:
+            message = protocol.hello_message(
+                config=self.config.as_dict() if self.config else None,
+                max_gap_s=self.max_gap_s,
+                archive=self.archive,
+                streams=list(self._streams.values()),
+            )
+            self._hello = protocol.encode(message)
+        return self._hello
 
     async def handler(self, connection: ServerConnection) -> None:
         """Serve one page: hello, then its latest-value slots, while reading its controls."""
@@ -360,8 +373,11 @@ class ViewerHub(Sink):
         try:
             async for message in connection:
                 refused = self._control(page, message)
-                if refused is not None:
-                    await connection.close(1008, refused)
+                if refused is not None:  # say why, then read nothing more of it (RFC 6455 7.1.7)
+                    self._pages.discard(page)
+                    async with connection.send_context():
+                        connection.protocol.fail(1008, refused)
+                    break
         except ConnectionClosed:
             pass
         finally:
