@@ -229,7 +229,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--archive", type=Path, help="archive (default: the shipped one)")
     view.add_argument("--host", default="127.0.0.1", help="address to serve on (127.0.0.1)")
     view.add_argument("--port", type=int, default=8765, help="port of the page and socket (8765)")
-    view.add_argument("--token", help="require ?token=TOKEN on the page and the socket")
+    view.add_argument("--token", help="require ?token=TOKEN on every path (page, files, socket)")
     view.add_argument(
         "--allow-origin", action="append", default=[], metavar="ORIGIN",
         help="another page origin (http://name:port) that may open the socket; repeatable",

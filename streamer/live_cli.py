@@ -150,7 +150,7 @@ def add_live_commands(commands: argparse._SubParsersAction[argparse.ArgumentPars
 def _viewer_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8765, help="port of the page and socket (8765)")
-    parser.add_argument("--token", help="require ?token=TOKEN on the page and the socket")
+    parser.add_argument("--token", help="require ?token=TOKEN on every path (page, files, socket)")
     parser.add_argument(
         "--allow-origin", action="append", default=[], metavar="ORIGIN",
         help="another page origin (http://name:port) that may open the socket; repeatable",

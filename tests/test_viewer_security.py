@@ -234,12 +234,13 @@ def test_files_planted_in_an_installed_copy_are_never_served(tmp_path: Path) -> 
                 assert status == 404 and b"password" not in body, target
 
         run(probe)
-        process.send_signal(signal.SIGINT)
+        process.send_signal(signal.SIGTERM)
         _, stderr = process.communicate(timeout=TIMEOUT_S)
     finally:
         process.kill()
         process.wait()
-    assert stderr.strip() == "mocap-stream: interrupted"  # nothing logged per request
+    assert stderr == "mocap-stream: terminated\n"  # nothing logged per request
+    assert process.returncode == 143
 
 
 async def read_to_the_end(page: ClientConnection) -> None:

@@ -398,3 +398,25 @@ def test_decimation_keeps_peaks_and_the_envelope() -> None:
     peak = int(np.argmax(RESULTS[0].psd[in_band]))  # the strongest line is kept, in place
     assert np.isclose(freqs[np.argmax(message["psd"])], CONFIG.spectrum.freqs_hz[peak], rtol=1e-3)
     assert np.isclose(max(message["psd"]), RESULTS[0].psd[peak], rtol=1e-3)
+
+
+def test_the_hello_follows_the_streams_though_it_is_encoded_once() -> None:
+    async def test() -> None:
+        hub = shipped_hub()
+        server = await started(hub)
+
+        async def hello_streams() -> list[dict[str, str]]:
+            async with connect(ws_url(server)) as client:
+                return (await receive(client))["streams"]  # type: ignore[no-any-return]
+
+        assert await hello_streams() == []
+        assert hub.hello() is hub.hello()  # the same text until the streams change
+        hub.put(StreamStatus("a", "new", "first frame"))
+        assert await hello_streams() == [{"stream": "a", "state": "new", "reason": "first frame"}]
+        hub.put(replace(RESULTS[0], stream="b"))  # a point of a stream never announced
+        assert [s["stream"] for s in await hello_streams()] == ["a", "b"]
+        hub.put(StreamStatus("a", "stale", "no frame for 0.61 s"))
+        assert (await hello_streams())[0]["state"] == "stale"
+        await server.close()
+
+    run(test)
