@@ -13,8 +13,9 @@ pages in page processes, for --minutes; a line of figures every --every-s second
   that stream's spectrum every hop; pings are answered.
 
 Every line is JSON: ``rss_mb`` of the serve process (``VmRSS``, sampled each second; its
-maximum in the interval), frames sent and ``lost`` (counter gaps, late, duplicate and invalid
-frames the engine reported in its points, and datagrams the kernel dropped on the socket),
+maximum in the interval), frames sent and ``lost``, both so far (the late, duplicate and
+dropped frames, counter gaps, that the engine reports in its points, and the datagrams the
+kernel dropped on the engine's socket),
 ``pages_open`` (pages whose socket is open), points per page (least, median, most) against the
 points the engine made, ``skipped`` (points a page never got: its latest-value slots kept the
 newer), and latencies in ms, p50 / p99 / max: ``due_to_page`` from the frame's due time at the

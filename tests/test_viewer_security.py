@@ -22,6 +22,7 @@ from mocap_stream.viewer.server import (
     CONTROL_BURST,
     MAX_CONTROLS_PER_S,
     SHIPPED,
+    Gate,
     ViewerServer,
     start_viewer,
     static_files,
@@ -327,3 +328,16 @@ def test_the_rate_allows_a_burst_then_the_steady_rate() -> None:
         await server.close()
 
     run(test)
+
+
+def test_the_host_check_of_each_kind_of_bind() -> None:
+    loopback, named = Gate("127.0.0.1", 8765), Gate("192.168.1.20", 8765)
+    wildcard = Gate("::", 8765)
+    for host in ("127.0.0.1:8765", "localhost:8765", "[::1]:8765", "127.0.0.1", "localhost"):
+        assert loopback.host_allowed(host), host
+    for host in ("evil.example:8765", "127.0.0.1:8766", "192.168.1.20:8765", "", None):
+        assert not loopback.host_allowed(host), host
+    assert named.host_allowed("192.168.1.20:8765") and named.host_allowed("192.168.1.20")
+    assert not named.host_allowed("studio.example:8765") and not named.host_allowed(None)
+    assert wildcard.host_allowed("studio.example:8765")  # a wildcard cannot know its names
+    assert Gate("::1", 8765).host_allowed("[::1]:8765")

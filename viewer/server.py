@@ -79,7 +79,7 @@ SECURITY_HEADERS = (
 
 
 SHIPPED = ("index.html", "viewer.js", "viewer.css", "favicon.svg")  # the page, all of it
-PAGE_LINKS = re.compile(rb'(?P<attr>href|src)="(?P<name>[a-z]+\.[a-z]+)"')
+PAGE_LINKS = re.compile(rb'(?:href|src)="(?P<name>[a-z]+\.[a-z]+)"')
 
 
 def static_files(token: str | None = None) -> dict[str, tuple[bytes, str]]:
@@ -113,7 +113,7 @@ def exposure_warning(host: str, token: str | None) -> str | None:
 
 @dataclass(frozen=True)
 class Gate:
-    """Who may open the page and the socket.
+    """Who may open any path: the page, its files and the socket.
 
     Attributes
     ----------
