@@ -40,10 +40,10 @@ if TYPE_CHECKING:
 USAGE_ERROR = 2  # a source that cannot start is a mistake on the command line
 
 
-def add_engine_options(parser: argparse.ArgumentParser) -> None:
+def add_engine_options(parser: argparse.ArgumentParser, *, source_required: bool = True) -> None:
     """``--source``, ``--archive`` and the live configuration, shared by every live command."""
     parser.add_argument(
-        "--source", action="append", required=True, metavar="URL",
+        "--source", action="append", required=source_required, default=[], metavar="URL",
         help="bvh:FILE[?speed=1&loop=0], osc://HOST:PORT[?format=native|vmc|osceleton], "
         "serial:DEVICE[?baud=115200&format=slip|text], lsl:NAME[?type=MoCap&source_id=ID], "
         "xdf:FILE[?stream=NAME&speed=1&loop=0], recording:FILE[?speed=1&loop=0&decode=0]; "
@@ -71,6 +71,16 @@ def add_engine_options(parser: argparse.ArgumentParser) -> None:
 
 def _is_lsl(url: str) -> bool:
     return url.lower() == "lsl" or url.lower().startswith("lsl:")
+
+
+def _features_url(text: str) -> str:
+    from .adapters.lsl_feed import parse_features_from
+
+    try:
+        parse_features_from(text)
+    except SourceError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+    return text
 
 
 def _send_url(text: str) -> str:
@@ -136,7 +146,12 @@ def add_live_commands(commands: argparse._SubParsersAction[argparse.ArgumentPars
     serve = commands.add_parser(
         "serve", help="live points of every stream on the scatter viewer, in a browser"
     )
-    add_engine_options(serve)
+    add_engine_options(serve, source_required=False)
+    serve.add_argument(
+        "--features-from", type=_features_url, metavar="lsl[:NAME]",
+        help="also draw the points of engines on other computers that publish them with --send "
+        "lsl (lsl:NAME: only those of --send lsl:NAME); --source is then optional",
+    )  # fmt: skip
     _viewer_options(serve)
     serve.add_argument("--open", action="store_true", help="open the page in a browser")
     demo = commands.add_parser(
@@ -294,20 +309,34 @@ def _viewer(args: argparse.Namespace, *, open_browser: bool) -> ViewerOptions:
 
 def run_serve(args: argparse.Namespace) -> int:
     """``serve``: the engine and the viewer on one port until stopped (128 + the signal); 2 when
-    a source cannot start. ``--send`` and ``--record`` work as on ``watch``."""
+    a source cannot start. ``--send`` and ``--record`` work as on ``watch``; ``--features-from
+    lsl`` draws other computers' engines too (then ``--source`` may be left out)."""
     import asyncio
 
     from .adapters import open_source
     from .engine import Engine
-    from .viewer.running import serve_engine
+    from .viewer.running import Feed, serve_engine
     from .viewer.scene import archive_scene
     from .viewer.server import ViewerHub
 
+    if not args.source and args.features_from is None:
+        print(
+            "mocap-stream: error: serve needs --source URL, or --features-from lsl to draw "
+            "other computers' engines",
+            file=sys.stderr,
+        )
+        return USAGE_ERROR
     archive = load_archive(args.archive or default_archive_path())
     reference = engine_reference(archive, args)
     hub = ViewerHub(archive_scene(archive), config=reference.config, max_gap_s=args.max_gap_s)
     recorder = None
     try:
+        feeds: list[Feed] = []
+        if args.features_from is not None:
+            from .adapters.lsl_feed import LslFeatureFeed, parse_features_from
+
+            prefix = parse_features_from(args.features_from)
+            feeds.append(LslFeatureFeed(reference, prefix=prefix))
         sources = [open_source(url) for url in args.source]
         recorder = open_recorder(args, sources)
         taps = [] if recorder is None else [recorder.tap]
@@ -317,7 +346,7 @@ def run_serve(args: argparse.Namespace) -> int:
         async def serving() -> signal.Signals | None:
             sinks = engine_sinks(args, engine, sources) + recording  # inside the loop
             options = _viewer(args, open_browser=args.open)
-            return await serve_engine(engine, sources, hub, options, sinks=sinks)
+            return await serve_engine(engine, sources, hub, options, sinks=sinks, feeds=feeds)
 
         stopped = asyncio.run(serving())
     except SourceError as exc:

@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -455,8 +456,10 @@ def test_the_features_of_an_engine_elsewhere_reach_this_machines_sinks() -> None
         feeding = asyncio.create_task(feed.run([sink]))
         await asyncio.sleep(1.0)  # the feed has looked once: it finds the outlet when it comes
         before_s = pylsl.local_clock()
+        # in real time: the first point comes a window after the outlet opens, time for LSL
+        # (some 2 s at worst) to show the outlet to the feed
         watch = await spawn(
-            *MOCAP, "watch", "--source", f"bvh:{path}?speed={60.0 / TIMEOUT_S:g}&stream=ball",
+            *MOCAP, "watch", "--source", f"bvh:{path}?stream=ball",
             "--send", f"lsl:{prefix}", "--json", stdout=subprocess.PIPE,
         )  # fmt: skip
         out, _ = await watch.communicate()
@@ -467,7 +470,7 @@ def test_the_features_of_an_engine_elsewhere_reach_this_machines_sinks() -> None
     sink, out, before_s = asyncio.run(run())
     points = _points(out)
     assert len(points) >= 5 and sink.states() == ["new", "live", "stale"]
-    assert {r.stream for r in sink.results} == {"ball"}  # the outlet's source_id
+    assert {r.stream for r in sink.results} == {f"ball@{socket.gethostname()}"}  # id@host
     assert [(r.q_I, r.q_C, r.nearest_category, r.distance) for r in sink.results] == [
         (p["q_I"], p["q_C"], p["nearest_category"], p["distance"]) for p in points
     ]

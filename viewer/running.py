@@ -19,7 +19,7 @@ import webbrowser
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
-from typing import TextIO
+from typing import Protocol, TextIO
 
 from ..engine import Engine, run_until_signal
 from ..frames import Source
@@ -32,6 +32,13 @@ from .server import (
     exposure_warning,
     start_viewer,
 )
+
+
+class Feed(Protocol):
+    """Results from elsewhere than the engine (other computers' engines): fed into the sinks
+    until cancelled."""
+
+    async def run(self, sinks: Sequence[Sink]) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -112,13 +119,36 @@ async def serve_engine(
     options: ViewerOptions,
     *,
     sinks: Sequence[Sink] = (),
+    feeds: Sequence[Feed] = (),
     out: TextIO = sys.stdout,
 ) -> signal.Signals | None:
-    """Run ``engine`` over ``sources`` into ``hub`` (and ``sinks``) with the viewer serving,
-    until SIGINT or SIGTERM; returns that signal.
+    """Run ``engine`` over ``sources`` into ``hub`` (and ``sinks``), and ``feeds`` into ``hub``,
+    with the viewer serving, until SIGINT or SIGTERM; returns that signal.
 
-    Sources that end leave the page up, showing their last points. A SourceError from a source
-    that cannot start propagates, after the viewer is closed.
+    Sources that end leave the page up, showing their last points; ``sources`` may be empty
+    when ``feeds`` bring the points. A SourceError from a source that cannot start propagates,
+    after the viewer is closed.
     """
+    runner = _Feeding(engine, feeds, hub) if feeds else engine
     async with viewer_running(hub, options, out=out):
-        return await run_until_signal(engine, sources, [hub, *sinks], until_signal=True)
+        return await run_until_signal(runner, sources, [hub, *sinks], until_signal=True)
+
+
+@dataclass
+class _Feeding:
+    """The engine and the feeds as one runner: the feeds go on after the sources end, until
+    the run is cancelled, and stop before the sinks close."""
+
+    engine: Engine
+    feeds: Sequence[Feed]
+    hub: ViewerHub
+
+    async def run(self, sources: Sequence[Source], sinks: Sequence[Sink]) -> None:
+        feeding = [asyncio.create_task(feed.run([self.hub])) for feed in self.feeds]
+        try:
+            await self.engine.run(sources, sinks)
+            await asyncio.gather(*feeding)
+        finally:
+            for task in feeding:
+                task.cancel()
+            await asyncio.gather(*feeding, return_exceptions=True)

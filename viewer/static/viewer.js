@@ -214,7 +214,8 @@ function renderStreams() {
     const warming = warmUp(s);
     if (s.state === "stale") head.append(el("span", "stream-state stale", "STALE"));
     else if (warming !== null) head.append(el("span", "stream-state warm", warming));
-    else if (s.last !== null && s.last.fill < 1) head.append(el("span", "stream-state warm", "filling"));
+    // a null fill is unknown (another computer's engine does not send it): no warm-up shown
+    else if (s.last !== null && s.last.fill !== null && s.last.fill < 1) head.append(el("span", "stream-state warm", "filling"));
     else if (s.last !== null) head.append(el("span", "stream-state live", "live"));
     item.append(head);
     const p = s.last;
@@ -222,7 +223,10 @@ function renderStreams() {
       "nearest " + p.nearest_category + " · distance " + fixed(p.distance, 2) +
       " · q_I " + fixed(p.q_I, 2) + " · q_C " + fixed(p.q_C, 2);
     item.append(el("div", "stream-where", where));
-    if (p !== null) {
+    if (p !== null && p.fill === null) {
+      item.append(el("div", "stream-health",
+        "computed on another computer · latency " + fixed(p.latency_ms, 0) + " ms"));
+    } else if (p !== null) {
       const drops = p.late + p.duplicate + p.dropped + p.invalid;
       item.append(el("div", "stream-health",
         fixed(p.input_hz, 1) + " Hz · fill " + fixed(100 * p.fill, 0) + " % · latency " +
@@ -550,7 +554,7 @@ function drawPlot(canvas, title, xLabel, series, opts) {
   if (series === null) {
     g.font = font * 0.9 + "px system-ui, sans-serif";
     g.fillStyle = "#b8bcc6";
-    g.fillText("select a performer; waiting for its next window", m.left, m.top + font);
+    g.fillText(opts.note, m.left, m.top + font);
     return;
   }
   const tr = opts.log ? (v) => Math.log10(Math.max(v, opts.floor)) : (v) => v;
@@ -598,9 +602,12 @@ function drawPlot(canvas, title, xLabel, series, opts) {
 
 function drawSpectrum() {
   const sp = state.spectrum;
-  if (sp === null) {
-    drawPlot($("speed"), "speed over the window", "seconds", null, {});
-    drawPlot($("psd"), "power spectrum", "frequency, Hz", null, {});
+  if (sp === null || sp.psd.length === 0) {
+    // an empty spectrum: the stream's engine (on another computer) does not send it
+    const note = sp === null ? "select a performer; waiting for its next window" :
+      "computed on another computer, which sends only the point";
+    drawPlot($("speed"), "speed over the window", "seconds", null, { note });
+    drawPlot($("psd"), "power spectrum", "frequency, Hz", null, { note });
     return;
   }
   const t1 = sp.speed_t_s.length ? sp.speed_t_s[sp.speed_t_s.length - 1] : 1;
