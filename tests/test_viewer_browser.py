@@ -10,6 +10,7 @@ import asyncio
 import json
 import os
 import signal
+import socket
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -25,6 +26,7 @@ from mocap_stream.viewer.server import ViewerHub, start_viewer
 from conftest import REPO, TIMEOUT_S
 from synthetic import changing_bvh_text
 from viewer_helpers import (
+    COMMAND,
     demo_results,
     free_udp_port,
     page_port,
@@ -398,5 +400,46 @@ def test_demo_shows_the_performer_moving(playwright_factory: Any) -> None:
                 assert page.errors == []
             stop(demo, signal.SIGINT)
         assert demo.returncode == 130
+
+    run(test)
+
+
+def test_serve_draws_the_point_of_an_engine_on_another_computer(
+    playwright_factory: Any, tmp_path: Path
+) -> None:
+    from lsl_helpers import unique  # LSL on this machine only, for the processes started here
+
+    take = tmp_path / "take.bvh"
+    take.write_text(changing_bvh_text(calm_s=3.0, brisk_s=2.0))
+    prefix = unique("stage")
+    remote = json.dumps(f"take@{socket.gethostname()}")  # the outlet's source_id @ its computer
+
+    async def test() -> None:
+        async with browser_page(playwright_factory) as page:
+            with running("serve", "--port", "0", "--features-from", f"lsl:{prefix}") as serve:
+                port, _ = page_port(serve)
+                await page.goto(f"http://127.0.0.1:{port}/")
+                await connected(page)
+                watch = await asyncio.create_subprocess_exec(
+                    *COMMAND, "watch", "--json", "--source", f"bvh:{take}",
+                    "--send", f"lsl:{prefix}", stdout=asyncio.subprocess.PIPE,
+                )  # fmt: skip
+                await until(page, f"mocapViewer.liveMarkers[{remote}] !== undefined")
+                card = await page.text_content("#streams li")
+                # no fill from another computer: no warm-up shown, and no NaN
+                assert "filling" not in card and "warming" not in card and "NaN" not in card
+                assert "live" in card and "computed on another computer · latency" in card
+                await page.click("#streams li")  # its spectrum is not sent: the plots say so
+                await until(page, "mocapViewer.state.spectrum !== null")
+                await shot(page, "remote-engine")
+                out, _ = await watch.communicate()
+                points = [json.loads(line) for line in out.decode().splitlines()]
+                last = [p for p in points if p["type"] == "point"][-1]
+                await until(page, f"mocapViewer.liveMarkers[{remote}].q_I === {last['q_I']}")
+                await until(page, f"mocapViewer.liveMarkers[{remote}].stale")
+                assert "STALE" in await page.text_content("#streams li")
+                stop(serve, signal.SIGINT)
+            assert serve.returncode == 130
+            assert page.errors == []
 
     run(test)
