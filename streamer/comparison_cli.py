@@ -18,15 +18,12 @@ import numpy as np
 
 from .archive import Archive, ArchiveClip, default_archive_path, load_archive, write_archive
 from .archive_files import Located, archive_inputs, locate, retuned_archive, sha256_of
+from .cli_options import warn
 from .comparison import METHODS, ClipInputs
 from .comparison_plot import check_image_path, draw_comparison, pyplot
 from .comparison_report import TuneReport, comparison_dict, comparison_text, run_methods
 from .errors import ArchiveError
 from .tuning import grid_scores, grid_values, nested_selection, pair_points, weighted_features
-
-
-def _warn(message: str) -> None:
-    print(f"mocap-stream: warning: {message}", file=sys.stderr)
 
 
 def _method_names(text: str) -> tuple[str, ...]:
@@ -112,7 +109,7 @@ def _compared(
         located = locate(archive, args.data)
         for sources, what in ((located.missing, "missing from"), (located.changed, "changed in")):
             if sources:
-                _warn(
+                warn(
                     f"{len(sources)} of the archive's clip files {what} {located.folder} (the "
                     f"checksum tells), so left out: {', '.join(sources)}"
                 )
@@ -191,7 +188,7 @@ def _plot(args: argparse.Namespace) -> int:
         elif clip_id in row:
             marked.append((clip_id, row[clip_id]))
         else:
-            _warn(f"{path} is the archive's clip {clip_id}, left out above, so not marked")
+            warn(f"{path} is the archive's clip {clip_id}, left out above, so not marked")
     labels = np.array([c.category for c in clips])
     results = run_methods(
         args.methods, inputs, labels, same_clips=args.same_clips, n_reference=len(clips)
@@ -199,7 +196,7 @@ def _plot(args: argparse.Namespace) -> int:
     for result in results:
         for name, i in marked:
             if np.isnan(result.points[i, 0]):
-                _warn(f"{name}: no {result.method.name} point (shorter than one window)")
+                warn(f"{name}: no {result.method.name} point (shorter than one window)")
     draw_comparison(results, labels, args.out, marked=marked)
     print(f"{args.out}: {len(results)} panels of {len(clips)} clips, {len(marked)} marked")
     return _complete(located)

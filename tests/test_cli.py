@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 from mocap_stream.archive import default_archive_path, load_archive
-from mocap_stream.cli import _progress_bar, main
+from mocap_stream.archive_cli import _progress_bar
+from mocap_stream.cli import main
 from mocap_stream.clips import ClipFailure, bvh_features, try_clip
 from mocap_stream.evaluate import window_separation
 from mocap_stream.features import FeatureParams
@@ -282,14 +283,14 @@ def test_an_internal_error_in_one_file_spares_the_others(
     clips: list[Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # No real input is known to reach a bug any more, so one is planted for the first file.
-    import mocap_stream.cli as cli
+    import mocap_stream.cli_options as cli_options
 
     def flaky(path: Path, *args: object, **kwargs: object) -> object:
         if path == clips[0]:
             raise RuntimeError("planted")
         return bvh_features(path, *args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(cli, "bvh_features", flaky)
+    monkeypatch.setattr(cli_options, "bvh_features", flaky)
     assert main(["features", str(clips[0]), str(clips[1])]) == 1
     out, err = capsys.readouterr()
     assert f"{clips[0]}: internal error: RuntimeError('planted')" in err

@@ -22,7 +22,8 @@ MATH = {"errors", "bvh", "kinematics", "jsonfile", "skeleton", "skeleton_report"
 PURE = {"osc_wire", "native_osc", "decoder", "tally", "humanoid", "vmc", "osceleton", "slip",
         "serial_text", "osc_out", "lsl_channels"}  # fmt: skip
 UPPER = ("mocap_stream.engine", "mocap_stream.adapters", "mocap_stream.viewer",
-         "mocap_stream.cli", "mocap_stream.live_cli", "mocap_stream.sinks")  # fmt: skip
+         "mocap_stream.cli", "mocap_stream.archive_cli", "mocap_stream.cli_options",
+         "mocap_stream.live_cli", "mocap_stream.sinks")  # fmt: skip
 IO = ("asyncio", "socket", "selectors", "serial", "websockets", "threading", "pylsl", "pyxdf")
 # Modules allowed to do I/O of their own: the engine, the sinks, the command line, transports.
 IO_MODULES = {"mocap_stream.engine", "mocap_stream.sinks", "mocap_stream.cli",
