@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mocap_stream.archive import build_archive
+from mocap_stream.archive_build import build_archive
 from mocap_stream.features import FeatureParams
 from mocap_stream.windows import WindowConfig
 

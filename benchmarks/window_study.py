@@ -45,7 +45,7 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
-from mocap_stream.archive import DatasetClip, dataset_clips
+from mocap_stream.archive_build import DatasetClip, dataset_clips
 from mocap_stream.clips import read_role_positions
 from mocap_stream.evaluate import window_separation
 from mocap_stream.features import clip_point

@@ -17,14 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from .archive import (
-    Archive,
-    build_archive,
-    default_archive_path,
-    load_archive,
-    unlisted_clips,
-    write_archive,
-)
+from .archive import Archive, default_archive_path, load_archive, write_archive
+from .archive_build import build_archive, unlisted_clips
 from .cli_options import (
     JOINT_MAP_HELP,
     each_clip,

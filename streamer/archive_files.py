@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .archive import VERSION, Archive, DatasetClip, clip_record
+from .archive import VERSION, Archive
+from .archive_build import DatasetClip, clip_record
 from .clips import read_role_positions
 from .comparison import ClipInputs
 from .errors import ArchiveError, FeatureError

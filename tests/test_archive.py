@@ -9,15 +9,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from mocap_stream.archive import (
-    CLIP_FIELDS,
-    build_archive,
-    dataset_clips,
-    default_archive_path,
-    load_archive,
-    unlisted_clips,
-    write_archive,
-)
+from mocap_stream.archive import CLIP_FIELDS, default_archive_path, load_archive, write_archive
+from mocap_stream.archive_build import build_archive, dataset_clips, unlisted_clips
 from mocap_stream.errors import ArchiveError
 from mocap_stream.features import FeatureParams
 from mocap_stream.windows import WindowConfig
@@ -205,8 +198,8 @@ def test_an_internal_error_in_one_clip_is_recorded(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # A planted bug (no real input is known to reach one): the clip lands in `failed`.
-    import mocap_stream.archive as archive_module
-    from mocap_stream.archive import DatasetClip, _record_or_error
+    import mocap_stream.archive_build as archive_module
+    from mocap_stream.archive_build import DatasetClip, _record_or_error
 
     def broken(*args: object) -> dict[str, object]:
         raise ZeroDivisionError("planted")
@@ -263,7 +256,7 @@ def test_clip_fields_are_the_record_and_its_checks() -> None:
 
 
 def test_clouds_equal_the_window_rule_after_a_lead_in(tmp_path: Path) -> None:
-    from mocap_stream.archive import DatasetClip, clip_record
+    from mocap_stream.archive_build import DatasetClip, clip_record
     from mocap_stream.bvh import read_bvh
     from mocap_stream.kinematics import forward_kinematics
     from mocap_stream.skeleton import PELVIS, map_roles

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from mocap_stream.archive import build_archive, default_archive_path, load_archive, write_archive
+from mocap_stream.archive import default_archive_path, load_archive, write_archive
+from mocap_stream.archive_build import build_archive
 from mocap_stream.archive_files import archive_inputs, locate
 from mocap_stream.cli import main
 from mocap_stream.comparison import METHODS

@@ -15,8 +15,8 @@ FOLDERS = {"streamer": "mocap_stream", "adapters": "mocap_stream.adapters",
            "viewer": "mocap_stream.viewer"}  # fmt: skip
 # The method and its records: pure, or reading files only.
 MATH = {"errors", "bvh", "kinematics", "jsonfile", "skeleton", "skeleton_report", "speed",
-        "spectrum", "features", "evaluate", "windows", "clips", "archive", "frames", "results",
-        "ring", "comparison", "demo", "recording", "recording_reader",
+        "spectrum", "features", "evaluate", "windows", "clips", "archive", "archive_build",
+        "frames", "results", "ring", "comparison", "demo", "recording", "recording_reader",
         "recording_export"}  # fmt: skip
 # The adapters' wire formats: pure decoders and encoders, as the math is.
 PURE = {"osc_wire", "native_osc", "decoder", "tally", "humanoid", "vmc", "osceleton", "slip",
