@@ -15,14 +15,15 @@ FOLDERS = {"streamer": "mocap_stream", "adapters": "mocap_stream.adapters",
            "viewer": "mocap_stream.viewer"}  # fmt: skip
 # The method and its records: pure, or reading files only.
 MATH = {"errors", "bvh", "kinematics", "jsonfile", "skeleton", "skeleton_report", "speed",
-        "spectrum", "features", "evaluate", "windows", "clips", "archive", "frames", "results",
-        "ring", "comparison", "demo", "recording", "recording_reader",
+        "spectrum", "features", "evaluate", "windows", "clips", "archive", "archive_build",
+        "frames", "results", "ring", "comparison", "demo", "recording", "recording_reader",
         "recording_export"}  # fmt: skip
 # The adapters' wire formats: pure decoders and encoders, as the math is.
 PURE = {"osc_wire", "native_osc", "decoder", "tally", "humanoid", "vmc", "osceleton", "slip",
         "serial_text", "osc_out", "lsl_channels"}  # fmt: skip
 UPPER = ("mocap_stream.engine", "mocap_stream.adapters", "mocap_stream.viewer",
-         "mocap_stream.cli", "mocap_stream.live_cli", "mocap_stream.sinks")  # fmt: skip
+         "mocap_stream.cli", "mocap_stream.archive_cli", "mocap_stream.cli_options",
+         "mocap_stream.live_cli", "mocap_stream.sinks")  # fmt: skip
 IO = ("asyncio", "socket", "selectors", "serial", "websockets", "threading", "pylsl", "pyxdf")
 # Modules allowed to do I/O of their own: the engine, the sinks, the command line, transports.
 IO_MODULES = {"mocap_stream.engine", "mocap_stream.sinks", "mocap_stream.cli",
