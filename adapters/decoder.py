@@ -20,5 +20,5 @@ class Decoder(Protocol):
 class StreamDecoder(Decoder, Protocol):
     """A decoder of a byte stream: ``decode`` takes any chunk of it."""
 
-    def cut(self) -> None:
-        """The stream broke: forget any unfinished packet or line."""
+    def cut(self) -> list[Event]:
+        """The stream broke: forget any unfinished packet or line (an Invalid if there was)."""

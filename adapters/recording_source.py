@@ -234,9 +234,8 @@ def _frame(
 
 
 def _decode(decoder: Decoder, packet: bytes, sender: str, now_s: float) -> list[Event]:
-    if not packet:  # where a byte stream broke (a serial device unplugged)
-        getattr(decoder, "cut", lambda: None)()
-        return []
+    if not packet:  # where a byte stream broke (a serial device unplugged): as it did live
+        return list(getattr(decoder, "cut", list)())
     return decoder.decode(packet, now_s, sender)
 
 

@@ -7,10 +7,12 @@ the source's own, one at a time, each returning within :data:`READ_TIMEOUT_S`; d
 the event loop.
 
 Unplugging: when a read fails (the device is gone, the socket closed), the source yields one
-``Invalid(source, "disconnected", ...)``, tells the decoder the stream broke, and tries to open the
-device again after 0.1 s, then after twice as long each time up to :data:`MAX_RETRY_S`. When the
-device returns, reading goes on; stream ids come from the data (or, for VMC, from the device
-name), so the same streams continue. The engine marks them stale meanwhile.
+``Invalid(source, "disconnected", ...)``, tells the decoder the stream broke (a packet or line it
+had begun is dropped and counted as ``cut short``, never joined to what comes after), and tries
+to open the device again after 0.1 s, then after twice as long each time up to
+:data:`MAX_RETRY_S`. When the device returns, reading goes on; stream ids come from the data
+(or, for VMC, from the device name), so the same streams continue. The engine marks them stale
+meanwhile.
 
 Asked to (a recorder's ``--raw``), the source hands every chunk it reads to a packet tap before
 decoding, and an empty chunk where the stream broke (so that a replay cuts its decoder there too).
@@ -98,7 +100,8 @@ class SerialSource(Source):
                     "disconnected",
                     f"{self.name}: the device went away ({exc}); trying to open it again",
                 )
-                self.decoder.cut()
+                for event in self.decoder.cut():  # the unfinished packet, counted
+                    yield event
                 if self._packet_tap is not None:
                     self._packet_tap(b"", time.monotonic(), self.device)
                 self._port = None

@@ -13,6 +13,10 @@ A different header restarts every stream seen under the old one. Other lines sta
 ``#`` are comments. After the stream starts, and after :meth:`TextDecoder.cut`, bytes before the
 first line end are skipped (the rest of a line sent before).
 
+Memory is bounded: the decoder holds at most :data:`MAX_LINE_BYTES` of an unfinished line (plus
+the chunk being read). A longer line is counted once and skipped, without being kept, up to the
+next line end; however the stream is split into chunks, the decoder gives the same events.
+
 ==================  ==========================================================================
 reason              what was wrong
 ==================  ==========================================================================
@@ -24,6 +28,7 @@ reason              what was wrong
                     is not a number
 ``non-finite``      a NaN or infinite time or role-joint coordinate
 ``streams``         a frame of a new stream beyond :data:`MAX_STREAMS` under one header
+``cut short``       the line broke (:meth:`TextDecoder.cut`) in the middle of a line
 ==================  ==========================================================================
 """
 
@@ -55,36 +60,63 @@ class TextDecoder:
 
     def __init__(self, *, source: str = "serial") -> None:
         self.source = source
-        self._tail = b""
-        self._synced = False
+        self._tail = bytearray()  # the unfinished line
+        self._synced = False  # a line end has been seen since the start, the last cut or skip
         self._line = 0  # lines read so far, for the details
         self._names: tuple[str, ...] | None = None
         self._role_indices: np.ndarray | None = None  # (n_roles,) into the header's joints
         self._streams: set[str] = set()  # streams seen under the current header
 
-    def cut(self) -> None:
-        """The stream broke: forget the unfinished line."""
-        self._tail, self._synced = b"", False
+    @property
+    def buffered(self) -> int:
+        """Bytes held of an unfinished line (never more than the limit after a chunk)."""
+        return len(self._tail)
+
+    def cut(self) -> list[Event]:
+        """The stream broke: forget the unfinished line; one ``cut short`` Invalid when there
+        was one."""
+        n_bytes = len(self._tail)
+        self._tail, self._synced = bytearray(), False
+        if not n_bytes:
+            return []
+        detail = (
+            f"{self.source} line {self._line + 1}: the line broke after {n_bytes} bytes of it; "
+            "they were dropped"
+        )
+        return [Invalid(self.source, "cut short", detail)]
 
     def decode(self, chunk: bytes, arrival_s: float, sender: str) -> list[Event]:
         """Events of the lines that ``chunk`` completes, in order."""
-        lines = (self._tail + chunk).split(b"\n")
-        self._tail = lines.pop()
+        if not self._synced:  # skip to the first line end, keeping nothing
+            end = chunk.find(b"\n")
+            if end < 0:
+                return []
+            chunk, self._synced = chunk[end + 1 :], True
         events: list[Event] = []
-        for raw in lines:
-            if not self._synced:
-                self._synced = True
-                continue
-            self._line += 1
-            events += self._read(raw.rstrip(b"\r"), arrival_s, f"{sender} line {self._line}")
+        if b"\n" not in chunk:  # the line goes on: appending keeps long lines linear
+            self._tail += chunk
+        else:
+            lines = (bytes(self._tail) + chunk).split(b"\n")
+            self._tail = bytearray(lines.pop())
+            for raw in lines:
+                self._line += 1
+                where = f"{sender} line {self._line}"
+                if len(raw) > MAX_LINE_BYTES:
+                    events.append(self._too_long(len(raw), where))
+                else:
+                    events += self._read(raw.rstrip(b"\r"), arrival_s, where)
         if len(self._tail) > MAX_LINE_BYTES:
-            detail = (
-                f"{sender} line {self._line + 1}: {len(self._tail)} bytes without a line end; "
-                f"at most {MAX_LINE_BYTES}; skipped to the next line"
-            )
-            self._tail, self._synced = b"", False
-            events.append(Invalid(self.source, "line too long", detail))
+            self._line += 1
+            events.append(self._too_long(len(self._tail), f"{sender} line {self._line}"))
+            self._tail, self._synced = bytearray(), False
         return events
+
+    def _too_long(self, n_bytes: int, where: str) -> Invalid:
+        detail = (
+            f"{where}: {n_bytes} bytes or more without a line end; at most {MAX_LINE_BYTES}; "
+            "skipped to the next line"
+        )
+        return Invalid(self.source, "line too long", detail)
 
     def _read(self, raw: bytes, arrival_s: float, where: str) -> list[Event]:
         try:

@@ -8,6 +8,11 @@ starts, and after :meth:`SlipDecoder.cut` (the line broke), bytes before the fir
 skipped: they may be the tail of a packet sent before. A double-END sender loses nothing by it;
 a single-END sender loses its first packet.
 
+Memory is bounded: the decoder holds at most :data:`MAX_PACKET_BYTES` of an unfinished packet
+(plus the chunk being read). A longer run without an END is counted once and skipped, without
+being kept, up to the next END; whatever the bytes, and however the stream is split into chunks,
+the decoder gives the same events.
+
 :class:`SlipDecoder` hands every packet to an OSC decoder (native, VMC or OSCeleton) and turns
 framing faults into Invalid events of the source:
 
@@ -16,6 +21,7 @@ reason                what was wrong
 ====================  ==================================================================
 ``slip escape``       ESC followed by a byte other than ESC_END or ESC_ESC
 ``packet too long``   more than :data:`MAX_PACKET_BYTES` without an END
+``cut short``         the line broke (:meth:`SlipDecoder.cut`) in the middle of a packet
 ====================  ==================================================================
 """
 
@@ -60,38 +66,59 @@ class SlipDecoder:
     def __init__(self, packets: Decoder, *, source: str = "serial") -> None:
         self.packets = packets
         self.source = source
-        self._tail = b""  # bytes after the last END
-        self._synced = False  # an END has been seen since the start or the last cut
+        self._tail = bytearray()  # bytes after the last END
+        self._synced = False  # an END has been seen since the start, the last cut or skip
         self._offset = 0  # stream bytes before self._tail, for the details
 
-    def cut(self) -> None:
-        """The stream broke (the device went away): forget the unfinished packet."""
-        self._offset += len(self._tail)
-        self._tail, self._synced = b"", False
+    @property
+    def buffered(self) -> int:
+        """Bytes held of an unfinished packet (never more than the limit after a chunk)."""
+        return len(self._tail)
+
+    def cut(self) -> list[Event]:
+        """The stream broke (the device went away): forget the unfinished packet; one
+        ``cut short`` Invalid when there was one."""
+        n_bytes, at = len(self._tail), self._offset
+        self._offset += n_bytes
+        self._tail, self._synced = bytearray(), False
+        if not n_bytes:
+            return []
+        detail = (
+            f"{self.source}: the line broke {n_bytes} bytes into the packet at stream byte "
+            f"{at}; those bytes were dropped"
+        )
+        return [Invalid(self.source, "cut short", detail)]
 
     def decode(self, chunk: bytes, arrival_s: float, sender: str) -> list[Event]:
         """Events of the packets that ``chunk`` completes, in order."""
-        pieces = (self._tail + chunk).split(END)
-        self._tail = pieces.pop()
+        if not self._synced:  # skip to the first END, keeping nothing
+            end = chunk.find(END)
+            self._offset += len(chunk) if end < 0 else end + 1
+            if end < 0:
+                return []
+            chunk, self._synced = chunk[end + 1 :], True
         events: list[Event] = []
-        for piece in pieces:
-            at = self._offset
-            self._offset += len(piece) + 1
-            if not self._synced:
-                self._synced = True
-            elif len(piece) > MAX_PACKET_BYTES:
-                events.append(self._too_long(len(piece), at, sender))
-            elif piece:
-                events += self._packet(piece, at, arrival_s, sender)
+        if END not in chunk:  # the packet goes on: appending keeps long packets linear
+            self._tail += chunk
+        else:
+            pieces = (bytes(self._tail) + chunk).split(END)
+            self._tail = bytearray(pieces.pop())
+            for piece in pieces:
+                at = self._offset
+                self._offset += len(piece) + 1
+                if len(piece) > MAX_PACKET_BYTES:
+                    events.append(self._too_long(len(piece), at, sender))
+                elif piece:
+                    events += self._packet(piece, at, arrival_s, sender)
         if len(self._tail) > MAX_PACKET_BYTES:  # memory stays bounded: skip to the next END
             events.append(self._too_long(len(self._tail), self._offset, sender))
             self._offset += len(self._tail)
-            self._tail, self._synced = b"", False
+            self._tail, self._synced = bytearray(), False
         return events
 
     def _too_long(self, n_bytes: int, at: int, sender: str) -> Invalid:
         detail = (
-            f"{sender}: {n_bytes} bytes from stream byte {at} without an END; at most "
+            f"{sender}: {n_bytes} bytes or more from stream byte {at} without an END; at most "
             f"{MAX_PACKET_BYTES} per packet; skipped to the next END"
         )
         return Invalid(self.source, "packet too long", detail)

@@ -294,8 +294,8 @@ def test_the_url_names_the_file_and_the_options(tmp_path: Path) -> None:
 
 
 def test_where_a_serial_line_broke_the_new_decoder_is_cut_too(tmp_path: Path) -> None:
-    """An empty chunk marks where the line broke: the half packet before it is forgotten, as
-    the live decoder forgot it, rather than read as a damaged packet."""
+    """An empty chunk marks where the line broke: the half packet before it is dropped and
+    counted as cut short, as the live decoder did, rather than read as a damaged packet."""
     names = tuple(LAYOUTS["unity"][role][0] for role in ROLES)
     skeleton = slip_encode(encode_skeleton("board", names))
     first, second = (
@@ -303,8 +303,8 @@ def test_where_a_serial_line_broke_the_new_decoder_is_cut_too(tmp_path: Path) ->
     )
     url = "serial:/dev/ttyUSB0?format=slip"
     for chunks, expected in [
-        ([skeleton, first[:20], b"", second], ["Frame"]),
-        ([skeleton, first[:20], second], ["Invalid", "Frame"]),  # without the mark
+        ([skeleton, first[:20], b"", second], ["cut short", "Frame"]),
+        ([skeleton, first[:20], second], ["unparseable", "Frame"]),  # without the mark
     ]:
         items = [SourceRecord(0, "serial:/dev/ttyUSB0", url, True)]
         items += [Packet(0, 0.1 * k, "/dev/ttyUSB0", chunk) for k, chunk in enumerate(chunks)]
@@ -313,5 +313,5 @@ def test_where_a_serial_line_broke_the_new_decoder_is_cut_too(tmp_path: Path) ->
         path.write_bytes(encode_header(Header(0, 0)) + b"".join(map(encode_record, records)))
         source = RecordingSource(path, speed="max", decode=True, decoder_for=packet_decoder)
         events = replay(source)
-        assert [type(e).__name__ for e in events] == expected
+        assert [e.reason if isinstance(e, Invalid) else "Frame" for e in events] == expected
         assert isinstance(events[-1], Frame) and events[-1].counter == 1

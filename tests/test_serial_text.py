@@ -198,3 +198,37 @@ def test_a_stream_interleaved_with_garbage_lines_loses_no_frame() -> None:
         events += decoder.decode(stream[start : start + 61], 0.0, DEVICE)
     frames = [e for e in events if isinstance(e, Frame) and e.stream == "s"]
     assert [f.t_s for f in frames] == [k / 60 for k in range(300)]
+
+
+def test_a_long_line_is_too_long_whole_or_in_pieces_and_counted_once() -> None:
+    """A line of ten times the limit: one count whether it comes in one chunk or many, and the
+    decoder never holds more than the limit between chunks."""
+    header = b"\n" + encode_header(NAMES)
+    stream = header + b"7" * (10 * MAX_LINE_BYTES) + b"\n" + encode_line("a", 1.0, _positions())
+    for chunk_bytes in (1, 4095, MAX_LINE_BYTES + 3, len(stream)):
+        decoder = TextDecoder(source="serial:test")
+        events: list[Event] = []
+        held = 0
+        for start in range(0, len(stream), chunk_bytes):
+            events += decoder.decode(stream[start : start + chunk_bytes], 0.0, DEVICE)
+            held = max(held, decoder.buffered)
+        assert [e.reason if isinstance(e, Invalid) else "frame" for e in events] == [
+            "line too long", "frame"
+        ], chunk_bytes  # fmt: skip
+        assert f"{DEVICE} line 2: " in events[0].detail  # type: ignore[union-attr]
+        assert held <= MAX_LINE_BYTES
+
+
+def test_a_cut_mid_line_is_counted_and_the_next_line_is_whole() -> None:
+    decoder = TextDecoder(source="serial:test")
+    _decode(encode_header(NAMES) + encode_line("a", 0.0, _positions())[:30], decoder)
+    assert decoder.cut() == [
+        Invalid(
+            "serial:test",
+            "cut short",
+            "serial:test line 2: the line broke after 30 bytes of it; they were dropped",
+        )
+    ]
+    assert decoder.cut() == []
+    events = decoder.decode(b"\n" + encode_line("a", 1.0, _positions()), 0.0, DEVICE)
+    assert [type(e) for e in events] == [Frame]

@@ -167,3 +167,64 @@ def test_a_stream_interleaved_with_garbage_loses_no_frame(seed: int) -> None:
     assert [f.counter for f in frames] == list(range(200))
     assert all(isinstance(e, Invalid) for e in events if not isinstance(e, Frame))
     assert len(events) > len(frames)
+
+
+def test_a_run_far_longer_than_a_packet_is_counted_once_and_never_held() -> None:
+    """Ten times the limit without an END: one count in any chunking, and the decoder never
+    holds more than the limit between chunks."""
+    stream = slip_encode(b"one") + b"y" * (10 * MAX_PACKET_BYTES) + END + slip_encode(b"two")
+    for chunk_bytes in (1, 4095, MAX_PACKET_BYTES + 7, len(stream)):
+        inner = Packets()
+        decoder = SlipDecoder(inner, source="serial:test")
+        events: list[Event] = []
+        held = 0
+        for start in range(0, len(stream), chunk_bytes):
+            events += decoder.decode(stream[start : start + chunk_bytes], 0.0, DEVICE)
+            held = max(held, decoder.buffered)
+        assert inner.packets == [b"one", b"two"], chunk_bytes
+        assert [e.reason for e in events if isinstance(e, Invalid)] == ["packet too long"]
+        assert held <= MAX_PACKET_BYTES
+
+
+def test_a_cut_mid_packet_is_counted_and_the_next_packet_is_whole() -> None:
+    inner = Packets()
+    decoder = SlipDecoder(inner, source="serial:test")
+    decoder.decode(slip_encode(b"one") + END + b"half of a pack", 0.0, DEVICE)
+    assert decoder.cut() == [
+        Invalid(
+            "serial:test",
+            "cut short",
+            "serial:test: the line broke 14 bytes into the packet at stream byte 6; those bytes "
+            "were dropped",
+        )
+    ]
+    assert decoder.cut() == []  # nothing unfinished: nothing to count
+    decoder.decode(b"et" + END + slip_encode(b"two"), 0.0, DEVICE)
+    assert inner.packets == [b"one", b"two"]
+
+
+_HOSTILE_FRAMES = _native_stream(7)[0]
+_HOSTILE = st.one_of(
+    st.binary(max_size=60),  # garbage, ENDs and ESCs included
+    st.integers(MAX_PACKET_BYTES - 2, 3 * MAX_PACKET_BYTES).map(lambda n: b"z" * n + END),
+    st.just(ESC + b"q" + END),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_HOSTILE, max_size=6), st.data())
+def test_any_split_of_a_hostile_stream_gives_the_same_events(
+    hostile: list[bytes], data: st.DataObject
+) -> None:
+    packets = _HOSTILE_FRAMES[: len(hostile) + 2]  # the skeleton, then a frame after each
+    pads = [b"", *hostile, b""]
+    stream = b"".join(slip_encode(p) + h for p, h in zip(packets, pads, strict=True))
+    whole = SlipDecoder(NativeDecoder(source="t"), source="t").decode(stream, 0.0, DEVICE)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(stream)), max_size=12)))
+    decoder, pieces = SlipDecoder(NativeDecoder(source="t"), source="t"), []
+    for start, stop in zip([0, *cuts], [*cuts, len(stream)], strict=True):
+        pieces += decoder.decode(stream[start:stop], 0.0, DEVICE)
+    assert [(type(e), getattr(e, "reason", None)) for e in pieces] == [
+        (type(e), getattr(e, "reason", None)) for e in whole
+    ]
+    assert [e.counter for e in pieces if isinstance(e, Frame)] == list(range(len(hostile) + 1))
