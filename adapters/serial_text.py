@@ -15,7 +15,9 @@ first line end are skipped (the rest of a line sent before).
 
 Memory is bounded: the decoder holds at most :data:`MAX_LINE_BYTES` of an unfinished line (plus
 the chunk being read). A longer line is counted once and skipped, without being kept, up to the
-next line end; however the stream is split into chunks, the decoder gives the same events.
+next line end; however the stream is split into chunks, the decoder gives the same events. A
+bad frame line is counted against the stream it names once that stream has sent a good frame
+under the current header, and against the source before, so that garbage does not make streams.
 
 ==================  ==========================================================================
 reason              what was wrong
@@ -148,25 +150,28 @@ class TextDecoder:
 
     def _frame(self, fields: Sequence[str], arrival_s: float, where: str) -> Event:
         stream = fields[0]
+        # a bad line counts against its stream only once that stream has sent a frame: garbage
+        # with a new first word each time must not make a new stream each time
+        owner = stream if stream in self._streams else self.source
         if self._names is None or self._role_indices is None:
             detail = f"{where}: a frame of {stream!r} before a usable '{HEADER} ...' line"
-            return Invalid(stream, "no header", detail)
+            return Invalid(owner, "no header", detail)
         n_joints = len(self._names)
         if len(fields) != 2 + 3 * n_joints:
             detail = (
                 f"{where}: {len(fields)} fields; the header has {n_joints} joints, so "
                 f"{2 + 3 * n_joints} (stream id, time_s, then x y z per joint)"
             )
-            return Invalid(stream, "values", detail)
+            return Invalid(owner, "values", detail)
         try:
             t_s = float(fields[1])
             xyz = np.array(fields[2:], dtype=np.float64).reshape(n_joints, 3)
         except ValueError as exc:
-            return Invalid(stream, "values", f"{where}: {exc}")
+            return Invalid(owner, "values", f"{where}: {exc}")
         positions = xyz[self._role_indices]
         if not (math.isfinite(t_s) and np.isfinite(positions).all()):
             detail = f"{where}: a non-finite time ({t_s}) or role-joint coordinate"
-            return Invalid(stream, "non-finite", detail)
+            return Invalid(owner, "non-finite", detail)
         if stream not in self._streams and len(self._streams) >= MAX_STREAMS:
             detail = f"{where}: more than {MAX_STREAMS} streams; {stream!r} is ignored"
             return Invalid(self.source, "streams", detail)

@@ -1,5 +1,6 @@
 """The serial source on real pseudo-terminals and a real TCP socket (pyserial's socket://):
-frames in, unplugging and replugging, and a shared clip over SLIP through the engine."""
+frames in, unplugging and replugging (also in the middle of a frame), and shared clips over SLIP
+and text through the engine."""
 
 from __future__ import annotations
 
@@ -18,14 +19,19 @@ from mocap_stream.adapters import open_source
 from mocap_stream.adapters.native_osc import encode_frame, encode_skeleton
 from mocap_stream.adapters.send import role_joints
 from mocap_stream.adapters.serial_port import SerialSource
-from mocap_stream.adapters.serial_text import encode_header, encode_line
-from mocap_stream.adapters.slip import slip_encode
+from mocap_stream.adapters.serial_text import TextDecoder, encode_header, encode_line
+from mocap_stream.adapters.slip import END, SlipDecoder, slip_encode
+from mocap_stream.engine import Engine
 from mocap_stream.errors import SourceError
 from mocap_stream.frames import Event, Frame, Invalid
+from mocap_stream.results import StreamStatus
 from scipy.spatial.transform import Rotation
 
 from conftest import TIMEOUT_S, require_shared
 from live_helpers import (
+    REFERENCE,
+    ClipFrames,
+    ListSink,
     assert_points_close,
     clip_frames,
     engine_run,
@@ -258,3 +264,66 @@ def test_a_shared_clip_over_slip_gives_the_files_points(pty: Pty, clip_name: str
     )  # fmt: skip
     assert engine.summary()["clip"]["invalid"] == {}
     assert_points_close(sink.results("clip"), file_points(clip), atol_q=float32_tolerance(clip))
+
+
+def _clip_bytes(clip_name: str, format_: str) -> tuple[list[bytes], ClipFrames]:
+    """A shared clip's frames as a device writes them: the first item the skeleton or header."""
+    clip = clip_frames(require_shared() / clip_name)
+    names, columns = role_joints(clip.roles)
+    if format_ == "text":
+        lines = [encode_line("clip", float(t), clip.positions[k][columns])
+                 for k, t in enumerate(clip.times_s)]  # fmt: skip
+        return [b"\n" + encode_header(names), *lines], clip
+    quaternions = Rotation.from_matrix(clip.pelvis_rotation).as_quat()
+    packets = [encode_skeleton("clip", names)] + [
+        encode_frame("clip", k, float(t), clip.positions[k][columns], quaternions[k])
+        for k, t in enumerate(clip.times_s)
+    ]
+    return [slip_encode(p) for p in packets], clip
+
+
+@pytest.mark.parametrize("format_", ["slip", "text"])
+def test_a_device_that_vanishes_mid_frame_and_comes_back(pty: Pty, format_: str) -> None:
+    """The device goes away halfway through a frame, and comes back at the same path: the half
+    frame is counted as cut short, never joined to what follows; the stream goes stale, then
+    live again in the same process; every whole frame's points equal the pure rule's."""
+    chunks, clip = _clip_bytes("basketball/cmu_06_12.bvh", format_)
+    n_before = 400  # frames before the loss: more than a window (3 s at 120 Hz)
+    half = chunks[n_before + 1][: len(chunks[n_before + 1]) // 2]
+    source = open_source(f"serial:{pty.link}?format={format_}")
+    assert isinstance(source, SerialSource)
+    decoder = source.decoder
+    assert isinstance(decoder, SlipDecoder | TextDecoder)
+    sink, engine = ListSink(), Engine(REFERENCE)
+
+    def states() -> list[str]:
+        return [i.state for i in sink.items if isinstance(i, StreamStatus) and i.stream == "clip"]
+
+    async def run() -> None:
+        running = asyncio.create_task(engine.run([source], [sink]))
+        await until(lambda: source.is_open, what="the device to be opened")
+        await asyncio.to_thread(pty.write, END + b"".join(chunks[: n_before + 1]) + half)
+        held = len(half) - (format_ == "slip")  # the leading END is not held
+        await until(lambda: decoder.buffered == held, what="the half frame to be read")
+        pty.unplug()
+        await until(lambda: states()[-1:] == ["stale"], what="the stream to go stale")
+        pty.plug()
+        await until(lambda: source.reopened == 1, what="the device to be reopened")
+        rest = chunks[n_before + 1 :]
+        if format_ == "text":  # a device that starts again sends its header first
+            rest = [encode_header(role_joints(clip.roles)[0]), *rest]
+        await asyncio.to_thread(pty.write, b"".join(rest))
+        await until(lambda: total_frames(engine) == clip.times_s.size, what="every frame")
+        n_points = file_points(clip).t_s.size
+        await until(lambda: len(sink.results("clip")) == n_points, what="every point")
+        await source.close()
+        await running
+
+    asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
+    assert states() == ["new", "live", "stale", "live"]
+    summary = engine.summary()
+    assert summary[source.name]["invalid"] == {"disconnected": 1, "cut short": 1}
+    assert summary["clip"]["invalid"] == {} and summary["clip"]["frames"] == clip.times_s.size
+    rotation = {} if format_ == "slip" else {"pelvis_rotation": None}
+    expected = file_points(clip, **rotation)
+    assert_points_close(sink.results("clip"), expected, atol_q=float32_tolerance(clip))
