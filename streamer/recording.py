@@ -37,6 +37,8 @@ VERSION = 1
 HEADER_BYTES = 32
 MAX_RECORD_BYTES = 16 * 1024 * 1024  # payload; a longer length field is damage
 MAX_BLOCK_ROWS = 4096  # frames or packets per block
+MAX_JOINTS = 65_536  # joint names of a stream (a BVH file holds some 16,000 at most)
+MAX_PACKETS_BODY_BYTES = MAX_RECORD_BYTES  # a packet block's body before compression
 ZLIB_LEVEL = 3  # 9.2 us a frame at 6, 6.8 at 3, 6.2 at 1; 2 % more bytes than at 6
 HEADER = struct.Struct("<8sHHdd")  # magic, version, flags, start_unix_s, start_monotonic_s
 RECORD_HEAD = struct.Struct("<BI")  # type, payload length
@@ -248,6 +250,8 @@ def _payload(record: Record) -> tuple[int, bytes]:
         flag = struct.pack("<IB", record.index, int(record.packets))
         return SOURCE, flag + _text(record.name) + _text(record.url)
     if isinstance(record, StreamRecord):
+        if len(record.joint_names) > MAX_JOINTS:
+            raise ValueError(f"{len(record.joint_names)} joint names; at most {MAX_JOINTS}")
         parts = [struct.pack("<II", record.index, record.source), _text(record.stream)]
         parts += [struct.pack("<I", len(record.joint_names))] + [
             _text(n) for n in record.joint_names
@@ -313,6 +317,8 @@ def _packets_payload(block: PacketBlock) -> bytes:
         [block.sources.astype("<u4").tobytes(), block.arrival_s.astype("<f8").tobytes(),
          sizes.tobytes(), *(_text(s) for s in block.senders), *block.packets]
     )  # fmt: skip
+    if len(body) > MAX_PACKETS_BODY_BYTES:
+        raise ValueError(f"packet block of {len(body)} bytes; at most {MAX_PACKETS_BODY_BYTES}")
     encoding = ZLIB if block.compressed else 0
     stored = zlib.compress(body, ZLIB_LEVEL) if block.compressed else body
     return struct.pack("<IBI", len(block), encoding, len(body)) + stored

@@ -31,6 +31,8 @@ from .recording import (
     HEADER_BYTES,
     MAGIC,
     MAX_BLOCK_ROWS,
+    MAX_JOINTS,
+    MAX_PACKETS_BODY_BYTES,
     MAX_RECORD_BYTES,
     PACKETS,
     POSITIONS_F64,
@@ -208,6 +210,8 @@ class RecordReader:
             self._known(np.array([source]), self.sources, "source")
             stream = cursor.text()
             (n_joints,) = cursor.unpack("<I")
+            if n_joints > MAX_JOINTS:  # refused before any is read: time stays bounded
+                raise _Bad(f"{n_joints} joint names; at most {MAX_JOINTS}")
             names = tuple(cursor.text() for _ in range(int(n_joints)))
             (n_roles,) = cursor.unpack("<B")
             roles = tuple(int(i) for i in cursor.array("<u4", (int(n_roles),)))
@@ -286,7 +290,7 @@ class RecordReader:
 
     def _packets(self, cursor: _Cursor) -> PacketBlock:
         n, encoding, body_bytes = (int(v) for v in cursor.unpack("<IBI"))
-        if n > MAX_BLOCK_ROWS or encoding not in (0, ZLIB) or body_bytes > 4 * MAX_RECORD_BYTES:
+        if n > MAX_BLOCK_ROWS or encoding not in (0, ZLIB) or body_bytes > MAX_PACKETS_BODY_BYTES:
             raise _Bad(f"{n} packets, encoding {encoding}, {body_bytes} bytes")
         rest = cursor.take(len(cursor.data) - cursor.at)
         body = _Cursor(_inflate(rest, limit=body_bytes) if encoding else rest)
