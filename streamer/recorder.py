@@ -5,8 +5,10 @@ event as a source yields it (the engine's ``taps``), and sources that receive pa
 one to it when asked (``--raw``). A writer thread of its own encodes what came in as records
 (:mod:`mocap_stream.recording`) every :data:`FLUSH_EVERY_S` and writes them, and syncs the file to
 disk about every :data:`SYNC_EVERY_S`: after a ``kill -9`` everything written reads back, after
-a power cut everything but about the last second. :class:`RecordingSession` runs sources straight
-into a recorder, without the engine. File I/O and a thread; the format is elsewhere.
+a power cut everything but about the last second. When a write fails (a full disk, a file size
+limit), the recorder says so once on stderr, keeps no more, and leaves the file readable up to
+its last whole record; the engine it taps goes on. :class:`RecordingSession` runs sources
+straight into a recorder, without the engine. File I/O and a thread; the format is elsewhere.
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ from .frames import Event, Frame, Invalid, Source
 from .recording import (
     EndRecord,
     EventRecord,
+    FrameBlock,
     Header,
     Item,
     Packet,
+    PacketBlock,
     SourceRecord,
     StreamRecord,
     encode_header,
@@ -53,11 +57,12 @@ class Recorder(Sink):
     Attributes
     ----------
     frames : dict of str to int
-        Frames recorded per stream id.
+        Frames written to the file per stream id (in whole records).
     n_packets, n_bytes : int
-        Packets recorded; bytes written.
+        Packets written (in whole records); bytes written.
     dropped : int
-        Events and packets lost because the writer fell more than :data:`BACKLOG_ITEMS` behind.
+        Events and packets not written: taken while the writer was more than
+        :data:`BACKLOG_ITEMS` behind, or after a write failed.
     error : OSError, ValueError or None
         What stopped the writer (a full disk), if anything did; later events are dropped.
 
@@ -72,17 +77,16 @@ class Recorder(Sink):
         self.compress = compress
         self.header = Header(time.time(), time.monotonic())
         try:
-            self._file = open(self.path, "xb")  # noqa: SIM115 (the writer thread closes it)
+            # unbuffered: a failed write leaves nothing behind for close() to fail on again
+            self._file = open(self.path, "xb", buffering=0)  # noqa: SIM115 (the writer closes it)
         except FileExistsError as exc:
             raise FileExistsError(
                 f"{self.path}: exists; a recording never replaces a file (choose another name)"
             ) from exc
-        self._file.write(encode_header(self.header))
-        self._file.flush()
         self.frames: dict[str, int] = {}
-        self.n_packets = self.dropped = 0
-        self.n_bytes = len(encode_header(self.header))
+        self.n_packets = self.dropped = self.n_bytes = 0
         self.error: OSError | ValueError | None = None
+        self._write_bytes(encode_header(self.header))
         self._sources: dict[int, int] = {}  # id(source) -> SourceRecord index
         self._streams: dict[str, int] = {}  # stream id -> index of its current StreamRecord
         self._n_streams = 0
@@ -111,8 +115,7 @@ class Recorder(Sink):
             stream = self._streams.get(event.stream)
             if stream is None:
                 stream = self._streams[event.stream] = self._declare(source, index, event.stream)
-            if self._add((event, stream)):
-                self.frames[event.stream] = self.frames.get(event.stream, 0) + 1
+            self._add((event, stream))
             return
         now_s = time.monotonic() - self.header.start_monotonic_s
         if isinstance(event, Invalid):
@@ -132,8 +135,7 @@ class Recorder(Sink):
         return index
 
     def _packet(self, source: int, packet: bytes, arrival_s: float, sender: str) -> None:
-        if self._add(Packet(source, arrival_s - self.header.start_monotonic_s, sender, packet)):
-            self.n_packets += 1
+        self._add(Packet(source, arrival_s - self.header.start_monotonic_s, sender, packet))
 
     def _add(self, item: Item) -> bool:
         """Queue ``item`` for the writer; False when it is dropped (counted)."""
@@ -154,11 +156,7 @@ class Recorder(Sink):
             with self._lock:
                 items, self._pending = self._pending, []
             try:
-                if items:
-                    records = flush_records(
-                        items, self.header.start_monotonic_s, compressed=self.compress
-                    )
-                    self._write_bytes(b"".join(encode_record(r) for r in records))
+                self._write_items(items)
                 if stopping:
                     end_s = time.monotonic() - self.header.start_monotonic_s
                     self._write_bytes(encode_record(EndRecord(end_s)))
@@ -173,10 +171,34 @@ class Recorder(Sink):
                 self._file.close()
                 return
 
+    def _write_items(self, items: list[Item]) -> None:
+        """Write ``items`` record by record, counting what reached the file whole; on a failure
+        the rest are counted as dropped, and the error raised."""
+        frames = [i[0].stream for i in items if isinstance(i, tuple) and not isinstance(i, Packet)]
+        n_frames = n_packets = n_other = 0
+        try:
+            origin_s = self.header.start_monotonic_s
+            for record in flush_records(items, origin_s, compressed=self.compress):
+                self._write_bytes(encode_record(record))
+                if isinstance(record, FrameBlock):
+                    n_frames += len(record)
+                elif isinstance(record, PacketBlock):
+                    n_packets += len(record)
+                else:
+                    n_other += 1
+        finally:  # frame runs and packets are written in the order they were taken
+            for stream in frames[:n_frames]:
+                self.frames[stream] = self.frames.get(stream, 0) + 1
+            self.n_packets += n_packets
+            with self._lock:
+                self.dropped += len(items) - n_frames - n_packets - n_other
+
     def _write_bytes(self, data: bytes) -> None:
-        self._file.write(data)
-        self._file.flush()
-        self.n_bytes += len(data)
+        view = memoryview(data)
+        while view:  # an unbuffered write may take part of it (a disk that is filling up)
+            n_bytes = self._file.write(view)
+            self.n_bytes += n_bytes
+            view = view[n_bytes:]
 
     async def close(self) -> None:
         """Write what is left and the end record, sync, and close the file."""

@@ -101,7 +101,8 @@ def discard_if_empty(recorder: Recorder | None) -> None:
 def print_recorded(recorder: Recorder) -> None:
     """One line on stderr: what the recording holds, and what it lost."""
     frames = sum(recorder.frames.values())
-    lost = f"; {recorder.dropped} events lost (the disk fell behind)" if recorder.dropped else ""
+    why = "the disk fell behind" if recorder.error is None else f"stopped: {recorder.error}"
+    lost = f"; {recorder.dropped} events lost ({why})" if recorder.dropped else ""
     print(
         f"mocap-stream: {recorder.path}: {frames} frames of {len(recorder.frames)} streams, "
         f"{recorder.n_packets} packets, {recorder.n_bytes} bytes{lost}",

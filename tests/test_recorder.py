@@ -158,7 +158,8 @@ def test_a_writer_that_fails_says_so_and_drops_the_rest(
         return recorder
 
     recorder = asyncio.run(record())
-    assert isinstance(recorder.error, ValueError) and recorder.dropped == 1
+    # the round that failed (the source, the stream and two frames) and the frame after it
+    assert isinstance(recorder.error, ValueError) and recorder.dropped == 5
     assert f"mocap-stream: recording to {path} stopped: " in capfd.readouterr().err
     reader = read_recording(path)  # the round that failed was not written: the header only
     assert list(reader) == [] and reader.damage is not None and reader.damage.reason == "cut off"
