@@ -35,6 +35,10 @@ from .windows import MAX_GAP_S, WindowConfig, window_features
 
 QUEUE_EVENTS = 10_000  # between the sources and the engine
 BATCH_EVENTS = 2_000  # events taken per round before the due windows are scored
+# Streams known only from bad input (a frame before its skeleton, say) each keep their counts
+# up to this many; the rest are counted together, so invented stream ids cannot grow memory.
+MAX_UNHEARD = 64
+UNHEARD = "(other streams without a frame)"
 Tap = Callable[[Source, Event], None]  # sees each event and the source it came from
 
 
@@ -105,6 +109,7 @@ class Engine:
         self.config = reference.config
         self.max_gap_s = max_gap_s
         self.streams: dict[str, StreamState] = {}
+        self._unheard: set[str] = set()  # streams that have had bad input and no frame yet
         self._sinks: list[Sink] = []
         self._due: list[tuple[str, DueWindow, Health]] = []
 
@@ -159,15 +164,30 @@ class Engine:
 
     def handle(self, event: Event) -> None:
         """Apply one event to its stream (pure bookkeeping; scoring waits for :meth:`score`)."""
+        if isinstance(event, Invalid):
+            self._count_invalid(self._state_of_invalid(event.stream), event.reason, event.detail)
+            return
+        self._unheard.discard(event.stream)
         state = self.streams.get(event.stream)
         if state is None:
             state = self.streams[event.stream] = StreamState(None, StreamCounts())
-        if isinstance(event, Invalid):
-            self._count_invalid(state, event.reason, event.detail)
-        elif isinstance(event, Reset):
+        if isinstance(event, Reset):
             self._reset(state, event.stream, event.reason)
         else:
             self._take(event, state)
+
+    def _state_of_invalid(self, stream: str) -> StreamState:
+        """The state bad input for ``stream`` is counted in: its own, unless it has never had a
+        frame and :data:`MAX_UNHEARD` such streams are counted already."""
+        if stream not in self.streams:
+            if len(self._unheard) >= MAX_UNHEARD:
+                stream = UNHEARD
+            else:
+                self._unheard.add(stream)
+        state = self.streams.get(stream)
+        if state is None:
+            state = self.streams[stream] = StreamState(None, StreamCounts())
+        return state
 
     def _reset(self, state: StreamState, stream: str, reason: str) -> None:
         state.buffer, state.state = None, "new"  # "live" is said again after a full window

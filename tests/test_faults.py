@@ -86,3 +86,34 @@ def test_two_senders_of_one_stream_id_the_second_is_counted() -> None:
     assert summary["frames"] == 240  # the first sender's, every one
     assert summary["invalid"] == {"other sender": 240}
     assert summary["duplicate"] == 0 and summary["late"] == 0
+
+
+def test_invented_stream_ids_are_counted_in_bounded_memory() -> None:
+    # Frames of 5,000 stream ids no skeleton was sent for (a flood inventing ids), then a stream.
+    from mocap_stream.engine import MAX_UNHEARD, UNHEARD
+
+    positions, _ = clip(n_frames=240)
+    source = OscUdpSource("127.0.0.1", 0, NativeDecoder(source="osc"))
+    flood = [encode_frame(f"ghost{k}", 0, 0.0, np.zeros((len(NAMES), 3))) for k in range(5000)]
+
+    async def feed() -> None:
+        _send(source.port, flood)
+        _send(source.port, _packets("dancer", positions))
+
+    def counted(engine: object) -> int:
+        summary = engine.summary()  # type: ignore[attr-defined]
+        return sum(s["invalid"].get("no skeleton", 0) for s in summary.values())
+
+    sink, engine = asyncio.run(
+        engine_run(
+            source,
+            feed,
+            lambda e: counted(e) == 5000 and total_frames(e) == 240,
+            started=lambda: bound(source),
+        )  # fmt: skip
+    )
+    summary = engine.summary()
+    assert len(summary) == MAX_UNHEARD + 2  # the first ids, the rest together, and the dancer
+    assert summary[UNHEARD]["invalid"] == {"no skeleton": 5000 - MAX_UNHEARD}
+    assert summary["ghost0"]["invalid"] == {"no skeleton": 1}
+    assert summary["dancer"]["frames"] == 240 and summary["dancer"]["invalid"] == {}
