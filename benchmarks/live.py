@@ -10,10 +10,15 @@ frames lost (sent but never taken, plus counter gaps), and the engine process's 
 
 ``--format vmc``: each performer is a VMC sender of its own (its own socket, so its own
 stream), one bundle of 55 bones per frame stamped with NTP time (``benchmarks/vmc_load.py``);
-VMC has no frame counter, so only frames never taken count as lost. VMC senders send at 60 Hz:
+VMC has no frame counter, so only frames never taken count as lost. VMC senders send at 60 Hz.
+
+``--lsl`` (the ``lsl`` extra): then, beside those, the same counts of performers as LSL streams
+from another process, one ``lsl:`` inlet each (``benchmarks/lsl.py`` measures them): frames
+per second one inlet takes, and push-to-result latency (median, p99) with the frames lost:
 
     .venv/bin/python benchmarks/live.py [--streams 1,8,32,64] [--seconds 20] [--rate-hz 120]
     .venv/bin/python benchmarks/live.py --format vmc --rate-hz 60 [--streams 1,32,64,96]
+    .venv/bin/python benchmarks/live.py --lsl [--streams 1,8,32]
 """
 
 from __future__ import annotations
@@ -177,6 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--rate-hz", type=float, default=120.0)
     parser.add_argument("--format", choices=("native", "vmc"), default="native")
+    parser.add_argument("--lsl", action="store_true", help="LSL inlets too, beside OSC")
     parser.add_argument("--send", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -219,7 +225,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{r['points']:>7}",
             flush=True,
         )
+    if args.lsl:
+        lsl_beside(args.streams, args.seconds, args.rate_hz)
     return 0
+
+
+def lsl_beside(streams: str, seconds: float, rate_hz: float) -> None:
+    """The same performers over LSL: one inlet's frames per second, then latency per count."""
+    import lsl  # benchmarks/lsl.py, beside this file; it needs the lsl extra
+
+    fps = asyncio.run(lsl.throughput(40_000, rate_hz, with_engine=True))
+    print(f"LSL: one inlet and the engine take {fps:,.0f} frames/s", flush=True)
+    print(f"{'streams':>7} {'LSL push->result ms p50':>23} {'p99':>6} {'lost':>6} {'points':>7}")
+    for n in (int(s) for s in streams.split(",")):
+        r = asyncio.run(lsl.latency(n, seconds, rate_hz))
+        push = np.percentile(r["push"], [50, 99])
+        print(
+            f"{n:>7} {push[0]:>23.2f} {push[1]:>6.2f} {int(r['lost']):>6} {r['push'].size:>7}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -161,8 +161,11 @@ async def latency(n_streams: int, seconds: float, rate_hz: float) -> dict[str, n
     sources = [Taped(LslSource(LslQuery(name), resolve_s=10.0)) for name in names]
     sink = Points()
     task = asyncio.create_task(Engine(reference).run(sources, [sink]))
-    while sender.poll() is None:
+    while sender.poll() is None and not task.done():
         await asyncio.sleep(0.1)
+    if task.done():  # a source could not start: say why, and stop the sender waiting for it
+        sender.terminate()
+        task.result()
     task.cancel()
     with contextlib.suppress(asyncio.CancelledError):
         await task

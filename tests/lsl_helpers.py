@@ -30,6 +30,7 @@ SESSION = f"mocap-stream-tests-{uuid.uuid4().hex[:8]}"
 CONFIG_TEXT = f"""; LSL on one machine (docs/lsl.md): no IPv6, this host only, one session
 [ports]
 IPv6 = disable
+PortRange = 128
 [multicast]
 ResolveScope = machine
 [lab]
