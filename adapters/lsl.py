@@ -3,9 +3,13 @@ pylsl's inlet; the channel layout and the decoding are :mod:`.lsl_channels`' (pu
 
 :class:`LslSource` resolves the stream by name (and type and source_id, where given), waiting at
 most ``resolve_s`` and naming the streams it did see when none matches; reads the channel layout
-from the stream's full description; and reads samples in a thread of its own, which hands each
-chunk's events to the event loop. A reader the engine cannot keep up with waits, and LSL holds
-the samples meanwhile (up to :data:`BUFFER_S` seconds).
+from the stream's full description; and reads samples through :data:`READER`, the one thread
+that reads every open inlet of the process in turn (a thread per inlet made the threads and the
+event loop take turns with the interpreter thousands of times a second, and 32 streams fell
+seconds behind). It looks at each inlet every :data:`SWEEP_S`, and hands what one look found,
+for all the sources of an event loop, to that loop at once. A source the engine cannot keep up
+with is not read until it can, and LSL holds its samples meanwhile (up to :data:`BUFFER_S`
+seconds).
 
 Clocks: each sample's LSL timestamp plus the inlet's ``time_correction`` puts the sender's clock
 on this machine's, so streams from several machines line up. The estimate is asked for every
@@ -24,6 +28,7 @@ is opened, so that the package works without the ``lsl`` extra.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -41,6 +46,8 @@ from .lsl_channels import MocapLayout, channels_from_xml, decode_samples, mocap_
 
 RESOLVE_S = 5.0  # default wait for a stream to appear, seconds
 POLL_S = 0.1  # the reader's longest blocking call, so that close() is prompt, seconds
+SWEEP_S = 1e-3  # the shared reader's rest after a look at every inlet found nothing, seconds
+LOST_CHECK_S = 0.1  # how often a quiet inlet is asked whether its outlet is lost, seconds
 RESOLVE_POLL_S = 0.05  # between two looks at the resolver's results, seconds
 SETTLE_S = 0.5  # after a first match, how long other matches may take to answer, seconds
 CLOCK_REFRESH_S = 5.0  # between two time_correction estimates, seconds
@@ -182,7 +189,11 @@ class LslSource(Source):
         self._closed = False
         self._queue: asyncio.Queue[Sequence[Event] | None] = asyncio.Queue()
         self._room = threading.Semaphore(PENDING_CHUNKS)
-        self._thread: threading.Thread | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None  # after start()
+        self._buffer = np.empty((0, 0), dtype=np.float32)  # (MAX_CHUNK, n_channels), per layout
+        self._next_clock_s = 0.0  # time.monotonic() seconds
+        self._next_lost_check_s = 0.0  # time.monotonic() seconds
+        self._reopening: threading.Thread | None = None
 
     async def start(self) -> None:
         """Resolve the stream, read its layout and open it; SourceError naming the URL if any
@@ -198,11 +209,10 @@ class LslSource(Source):
         except asyncio.CancelledError:  # the thread stops looking, or closes what it opened
             self._closed = True
             raise
-        loop = asyncio.get_running_loop()
-        self._thread = threading.Thread(
-            target=self._read, args=(loop,), name=f"lsl-reader {self.name}", daemon=True
-        )
-        self._thread.start()
+        self._loop = asyncio.get_running_loop()
+        if self._closed:  # given up on while it opened
+            return
+        self._read_from(self.layout)
 
     def _open(self) -> None:
         """Resolve, read the layout, open the inlet and measure the clock (blocking)."""
@@ -252,44 +262,64 @@ class LslSource(Source):
             raise SourceError(str(exc)) from exc
         return inlet, layout, dtypes[info.channel_format()]
 
-    def _read(self, loop: asyncio.AbstractEventLoop) -> None:
-        """The reader thread: pull, decode, hand over; until closed."""
+    def _read_from(self, layout: MocapLayout | None) -> None:
+        """Have :data:`READER` read the open inlet, whose layout is ``layout``."""
+        assert layout is not None
+        self._buffer = np.empty((MAX_CHUNK, layout.n_channels), dtype=self._dtype)
+        self._next_clock_s = time.monotonic() + CLOCK_REFRESH_S
+        READER.add(self)
+
+    def _poll(self) -> list[Event] | None:
+        """The events of what the inlet holds now, or None when it holds nothing (called by
+        :data:`READER` only; does not wait, but for a clock estimate while the outlet is there).
+
+        Raises
+        ------
+        pylsl.util.LostError
+            The outlet is gone and LSL cannot recover it.
+        """
         pylsl = self._pylsl
         assert pylsl is not None and self.layout is not None
-        layout = self.layout
-        buffer = np.empty((MAX_CHUNK, layout.n_channels), dtype=self._dtype)
-        next_clock_s = time.monotonic() + CLOCK_REFRESH_S
-        try:
-            while not self._closed:
-                try:
-                    inlet = self._inlet
-                    _, first = inlet.pull_chunk(timeout=POLL_S, max_samples=1, dest_obj=buffer)
-                    if not first:
-                        continue
-                    _, rest = inlet.pull_chunk(
-                        timeout=0.0, max_samples=MAX_CHUNK - 1, dest_obj=buffer[1:]
-                    )
-                    if time.monotonic() >= next_clock_s:
-                        next_clock_s = time.monotonic() + CLOCK_REFRESH_S
-                        self.clock.update(inlet.time_correction(timeout=POLL_S))
-                except pylsl.util.TimeoutError:  # no clock estimate while the outlet is away
-                    continue
-                except pylsl.util.LostError:
-                    layout = self._reopen(loop, layout)
-                    buffer = np.empty((MAX_CHUNK, layout.n_channels), dtype=self._dtype)
-                    continue
-                n = 1 + len(rest)
-                offset_s = self.clock.offset_s or 0.0
-                t_s = np.concatenate([first, rest]) + offset_s
-                arrival_s = time.monotonic()
-                self._hand(loop, decode_samples(
-                    layout, buffer[:n], t_s, stream=self.stream, arrival_s=arrival_s,
-                ))  # fmt: skip
-        except Exception as exc:  # say what stopped the reader, then end the source
-            detail = f"{self.name}: the LSL reader stopped: {exc!r}"
-            self._hand(loop, [Invalid(self.stream, "lsl error", detail)])
-        finally:
-            loop.call_soon_threadsafe(self._queue.put_nowait, None)
+        inlet, now_s = self._inlet, time.monotonic()
+        if not inlet.samples_available() and now_s < self._next_lost_check_s:
+            return None
+        self._next_lost_check_s = now_s + LOST_CHECK_S  # a pull is what reports a lost outlet
+        _, stamps = inlet.pull_chunk(timeout=0.0, max_samples=MAX_CHUNK, dest_obj=self._buffer)
+        if not stamps:
+            return None
+        if now_s >= self._next_clock_s:
+            self._next_clock_s = now_s + CLOCK_REFRESH_S
+            with contextlib.suppress(pylsl.util.TimeoutError):  # keep the held one meanwhile
+                self.clock.update(inlet.time_correction(timeout=POLL_S))
+        t_s = np.asarray(stamps) + (self.clock.offset_s or 0.0)
+        return decode_samples(
+            self.layout, self._buffer[: len(t_s)], t_s, stream=self.stream, arrival_s=now_s
+        )
+
+    def _lost(self) -> None:
+        """The outlet is gone (called by :data:`READER`, which no longer reads this source):
+        find it again in a thread of its own, then return to the reader."""
+        assert self._loop is not None and self.layout is not None
+        loop, layout = self._loop, self.layout
+
+        def reopen() -> None:
+            new = self._reopen(loop, layout)
+            if not self._closed:
+                self._read_from(new)
+
+        self._reopening = threading.Thread(
+            target=reopen, name=f"lsl-reopen {self.name}", daemon=True
+        )
+        self._reopening.start()
+
+    def _failed(self, exc: Exception) -> None:
+        """Say what stopped the reading of this source, then end it (called by :data:`READER`)."""
+        assert self._loop is not None
+        detail = f"{self.name}: the LSL reader stopped: {exc!r}"
+        self._loop.call_soon_threadsafe(
+            self._queue.put_nowait, [Invalid(self.stream, "lsl error", detail)]
+        )
+        self._loop.call_soon_threadsafe(self._queue.put_nowait, None)
 
     def _reopen(self, loop: asyncio.AbstractEventLoop, layout: MocapLayout) -> MocapLayout:
         """The outlet is gone and LSL cannot recover it (no source_id): resolve it again by
@@ -324,7 +354,7 @@ class LslSource(Source):
 
     async def events(self) -> AsyncIterator[Event]:
         """The frames as they arrive; ends on :meth:`close` (or when the reader fails)."""
-        if self._thread is None:
+        if self._loop is None:
             raise RuntimeError(f"{self.name}: events() before start()")
         while True:
             chunk = await self._queue.get()
@@ -338,8 +368,9 @@ class LslSource(Source):
         """Stop the reader and close the inlet."""
         self._closed = True
         self._queue.put_nowait(None)
-        if self._thread is not None:
-            await asyncio.to_thread(self._thread.join)
+        if self._reopening is not None:  # before remove(), so that it cannot add this again
+            await asyncio.to_thread(self._reopening.join)
+        READER.remove(self)
         if self._inlet is not None:
             self._inlet.close_stream()
             self._inlet = None
@@ -356,3 +387,71 @@ def _same_columns(a: MocapLayout, b: MocapLayout) -> bool:
         and np.array_equal(a.position_columns, b.position_columns)
         and same_rotation
     )
+
+
+class SharedReader:
+    """One thread that reads every :class:`LslSource` added to it, in turn, while any is."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()  # held while an inlet is read, so remove() waits for it
+        self._sources: list[LslSource] = []
+        self._thread: threading.Thread | None = None
+
+    def add(self, source: LslSource) -> None:
+        """Read ``source`` from the next look on."""
+        with self._lock:
+            self._sources.append(source)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="lsl-reader", daemon=True)
+                self._thread.start()
+
+    def remove(self, source: LslSource) -> None:
+        """Stop reading ``source``; once this returns, the reader does not touch its inlet."""
+        with self._lock:
+            if source in self._sources:
+                self._sources.remove(source)
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                if not self._sources:
+                    self._thread = None
+                    return
+                found = self._look()
+            for loop, chunks in found.items():
+                with contextlib.suppress(RuntimeError):  # that loop has closed
+                    loop.call_soon_threadsafe(_deliver, chunks)
+            if not found:
+                time.sleep(SWEEP_S)
+
+    def _look(self) -> dict[asyncio.AbstractEventLoop, list[tuple[LslSource, list[Event]]]]:
+        """What every source with room holds now, by event loop (the lock held)."""
+        found: dict[asyncio.AbstractEventLoop, list[tuple[LslSource, list[Event]]]] = {}
+        for source in list(self._sources):
+            if not source._room.acquire(blocking=False):  # the engine is behind: LSL holds them
+                continue
+            assert source._pylsl is not None and source._loop is not None
+            try:
+                events = source._poll()
+            except source._pylsl.util.LostError:
+                events = None
+                self._sources.remove(source)
+                source._lost()
+            except Exception as exc:  # any failure ends that source alone
+                self._sources.remove(source)
+                source._failed(exc)  # its last chunk takes the room
+                continue
+            if events is None:
+                source._room.release()
+            else:
+                found.setdefault(source._loop, []).append((source, events))
+        return found
+
+
+def _deliver(chunks: Sequence[tuple[LslSource, list[Event]]]) -> None:
+    """Put each source's chunk on its queue (in the event loop)."""
+    for source, events in chunks:
+        source._queue.put_nowait(events)
+
+
+READER = SharedReader()  # the process's LSL reader
