@@ -421,8 +421,7 @@ class SharedReader:
             for loop, chunks in found.items():
                 with contextlib.suppress(RuntimeError):  # that loop has closed
                     loop.call_soon_threadsafe(_deliver, chunks)
-            if not found:
-                time.sleep(SWEEP_S)
+            time.sleep(SWEEP_S)  # samples gather meanwhile; looking without a rest took the core
 
     def _look(self) -> dict[asyncio.AbstractEventLoop, list[tuple[LslSource, list[Event]]]]:
         """What every source with room holds now, by event loop (the lock held)."""
