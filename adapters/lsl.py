@@ -45,8 +45,8 @@ from mocap_stream.skeleton import load_joint_map
 from .lsl_channels import MocapLayout, channels_from_xml, decode_samples, mocap_layout
 
 RESOLVE_S = 5.0  # default wait for a stream to appear, seconds
-POLL_S = 0.1  # the reader's longest blocking call, so that close() is prompt, seconds
-SWEEP_S = 1e-3  # the shared reader's rest after a look at every inlet found nothing, seconds
+POLL_S = 0.1  # the longest blocking call of a reader (a clock estimate, a wait), seconds
+SWEEP_S = 1e-3  # the shared reader's rest after each look at every inlet, seconds
 LOST_CHECK_S = 0.1  # how often a quiet inlet is asked whether its outlet is lost, seconds
 RESOLVE_POLL_S = 0.05  # between two looks at the resolver's results, seconds
 SETTLE_S = 0.5  # after a first match, how long other matches may take to answer, seconds

@@ -265,14 +265,20 @@ def play(
     # every flood datagram yields Invalid events only, so every point is the valid stream's
     items = [json.loads(line) for line in out.splitlines()]
     points = [(i["t_s"], i["q_I"], i["q_C"]) for i in items if "q_I" in i]
+    counted = counted_invalid(err)
+    return points, counted, process.returncode
+
+
+def counted_invalid(stderr: str) -> Counter[str]:
+    """Reason -> count of the bad input watch's closing summary lines report, over every stream."""
     counted: Counter[str] = Counter()
-    for line in err.splitlines():
+    for line in stderr.splitlines():
         match = _SUMMARY.match(line)
         if match and match.group(4) != "none":
             for part in match.group(4).split(", "):
                 reason, _, n = part.rpartition(" ")
                 counted[reason] += int(n)
-    return points, counted, process.returncode
+    return counted
 
 
 def run_format(format_: str, clip: Path, n_bad: int, seed: int = 1) -> FloodResult:

@@ -43,7 +43,6 @@ import json
 import math
 import os
 import random
-import re
 import signal
 import subprocess
 import sys
@@ -54,7 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from malformed_flood import bad_datagram
+from malformed_flood import DEFAULT_CLIP, RATE_HZ, bad_datagram, counted_invalid
 from mocap_stream.adapters import send
 from mocap_stream.adapters.bvh_replay import BvhReplay
 from mocap_stream.adapters.decoder import StreamDecoder
@@ -65,11 +64,8 @@ from mocap_stream.adapters.urls import SERIAL_FORMATS
 from mocap_stream.frames import Frame, Invalid
 
 REPO = Path(__file__).resolve().parent.parent
-DEFAULT_CLIP = REPO.parent / "shared" / "mocap" / "salsa" / "cmu_61_01.bvh"
-RATE_HZ = 120.0  # frames of the valid stream per wall second
 FORMATS = ("slip", "text")
 DELIMITER = {"slip": END, "text": b"\n"}
-_SUMMARY = re.compile(r"^mocap-stream: (.*): (\d+) frames, (\d+) points; .*invalid: (.*)$")
 
 
 @dataclass
@@ -296,13 +292,7 @@ def play(
     items = [json.loads(line) for line in out.splitlines()]
     points = [(i["t_s"], i["q_I"], i["q_C"]) for i in items if i.get("stream") == "valid"
               and "q_I" in i]  # fmt: skip
-    counted: Counter[str] = Counter()
-    for line in err.splitlines():
-        match = _SUMMARY.match(line)
-        if match and match.group(4) != "none":
-            for part in match.group(4).split(", "):
-                reason, _, n = part.rpartition(" ")
-                counted[reason] += int(n)
+    counted = counted_invalid(err)
     return points, counted, process.returncode, peak
 
 
