@@ -37,13 +37,31 @@ frame becomes (``format``):
   as its skeleton.
 
 A recording (:func:`send_recording`) plays every stream as recorded, at the session's pace
-(:class:`~mocap_stream.adapters.files.recording.RecordingSource`), in the ``native`` format only (it
-holds role positions, not the bones VMC and OSCeleton send): per stream its skeleton, again every
-second and whenever it changes, under the sender's own joint names (Unity's for a stream recorded
-without them), its frames, and its marks (``/mocap/mark``, in their place). A rotation that came in
-over OSC goes out as a float32 quaternion that decodes to exactly that rotation
-(:func:`wire_quaternion`), so a recorded OSC session sent again gives the receiver the same frames,
-bit for bit; a frame recorded without a counter goes out with its place in its stream.
+(:class:`~mocap_stream.adapters.files.recording.RecordingSource`). It holds each frame's role
+positions and pelvis rotation (when one came), not the bones VMC and OSCeleton send, nor the joint
+rotations along a calibrated skeleton that Axis sends: it goes out as
+
+- ``native``: per stream its skeleton, again every second and whenever it changes, under the
+  sender's own joint names (Unity's for a stream recorded without them), its frames, and its marks
+  (``/mocap/mark``, in their place). A rotation that came in over OSC goes out as a float32
+  quaternion that decodes to exactly that rotation (:func:`wire_quaternion`), so a recorded OSC
+  session sent again gives the receiver the same frames, bit for bit.
+- ``rokoko``: per frame one actor named by the stream id, the role joints' positions (the finger
+  joints and glove flags where the stream's finger is another joint than its hand), the hip's
+  rotation the pelvis rotation (for a stream recorded without one, the rotation the engine
+  estimates from the hips and neck; the identity where it cannot), every other joint's rotation
+  the identity: a recording does not carry it. ``scene.timestamp`` is the frame's time.
+- ``mvn``: per frame one sample of a character named by the stream id (meta first and every
+  second): type ``02`` with the Pelvis quaternion the pelvis rotation, the other segments'
+  quaternions the identity (not carried), or, for a frame without a pelvis rotation, type ``03``
+  (one point per segment, y up, centimetres), which the receiver treats as positions only; a
+  stream takes a character id for each type it sends. Each role's position is on the segment the
+  decoder reads for it, the finger on the index finger's proximal phalanx (40 finger segments)
+  where it is its own joint; the segments that fill no role (L5 to T8, shoulders) are not sent.
+  The sample counter is the frame counter, the time code the frame's time in whole ms.
+
+Marks go out in ``native`` only (a suit's stream has none); a frame recorded without a counter goes
+out with its place in its stream.
 
 Destinations: ``osc://HOST:PORT`` (one datagram per packet), or ``serial:DEVICE[?baud=...&
 format=slip|text]``: SLIP-framed packets (END before and after), or ``format=text`` lines (a
@@ -72,7 +90,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -101,12 +119,16 @@ from mocap_stream.live.frames import Frame, Mark, Skeleton
 from mocap_stream.method.bvh import read_bvh
 from mocap_stream.method.kinematics import forward_kinematics
 from mocap_stream.method.skeleton import LAYOUTS, PELVIS, ROLES, RoleMap
+from mocap_stream.method.speed import pelvis_rotation_faults
 from mocap_stream.recording.format import MAGIC
 from scipy.spatial.transform import Rotation
 
 SKELETON_EVERY_S = 1.0  # seconds of the replay's pace between two skeleton messages (or headers)
 FORMATS = ("native", "vmc", "osceleton", "rokoko", "mvn", "axis", "axis-binary")
 SUIT_FORMATS = ("rokoko", "mvn")  # each goes to a URL of its own scheme
+RECORDING_FORMATS = ("native", *SUIT_FORMATS)  # what carries a recording's role positions
+MVN_CHARACTER_MAX = 255  # the header's u8 character id
+MVN_U32 = 2**32 - 1  # the header's sample counter and time code (ms)
 AXIS_FORMATS = ("axis", "axis-binary")  # to axis://HOST:PORT only
 # The HumanBodyBones bone of each role (the receiver's `unity` layout, without its fallbacks)
 ROLE_BONES = (
@@ -458,10 +480,11 @@ def _role_rotations(frames: ReplayFrames, path: Path) -> np.ndarray:
     return rotations[frames.lead_in_frames :, [names.index(n) for n in frames.roles.names]]
 
 
-def _with_fingers(roles: RoleMap) -> tuple[tuple[bool, bool], list[int]]:
+def _with_fingers(names: Sequence[str]) -> tuple[tuple[bool, bool], list[int]]:
     """Whether each finger role has a joint of its own (not the hand), and the role columns to
-    send: all but a finger that is its hand (the receiver takes the hand then)."""
-    fingers = (roles.names[9] != roles.names[7], roles.names[10] != roles.names[8])
+    send: all but a finger that is its hand (the receiver takes the hand then). ``names``: the
+    joint of each role (n_roles,)."""
+    fingers = (names[9] != names[7], names[10] != names[8])
     return fingers, [r for r in range(len(ROLES)) if r not in (9, 10) or fingers[r - 9]]
 
 
@@ -472,7 +495,7 @@ def _quaternions(rotations: np.ndarray) -> np.ndarray:
 
 
 def _rokoko_encoder(frames: ReplayFrames, path: Path, stream: str, compress: bool) -> Encoder:
-    gloves, columns = _with_fingers(frames.roles)
+    gloves, columns = _with_fingers(frames.roles.names)
     joints = [rokoko.JOINTS[c] for c in columns]
     mirror = np.diag([-1.0, 1.0, 1.0])  # BVH's right-handed frame -> Unity's left-handed one
     quaternions = _quaternions(mirror @ _role_rotations(frames, path)[:, columns] @ mirror)
@@ -489,7 +512,7 @@ def _rokoko_encoder(frames: ReplayFrames, path: Path, stream: str, compress: boo
 
 
 def _mvn_encoder(frames: ReplayFrames, path: Path, stream: str, every_s: float) -> Encoder:
-    fingers, columns = _with_fingers(frames.roles)
+    fingers, columns = _with_fingers(frames.roles.names)
     ids = mvn.ROLE_IDS.copy()
     ids[[9, 10]] = mvn.FINGER_IDS  # no props: the index fingers' proximal phalanges
     ids = ids[columns]
@@ -518,6 +541,7 @@ class _Stream:
     key: tuple[tuple[str, ...], bytes]
     skeleton: bytes
     columns: np.ndarray
+    roles: tuple[str, ...]  # the joint of each role
     due: Callable[[float], bool]
     n_frames: int = 0
     exact: bool = True
@@ -527,18 +551,25 @@ async def send_recording(
     path: str | Path, to: str, *, format: str = "native", speed: Speed = 1.0, loop: bool = False
 ) -> SendSummary:
     """Play the recording ``path`` to ``to`` (``osc://HOST:PORT``, or ``serial:DEVICE`` with
-    SLIP); returns when it ends.
+    SLIP; ``rokoko://`` or ``mvn://`` for those formats); returns when it ends.
 
     Raises
     ------
     SourceError
-        The recording cannot be read, ``to`` is not a usable destination, or ``format`` is
-        another than ``native``.
+        The recording cannot be read, ``to`` is not a usable destination, ``format`` is not one
+        of :data:`RECORDING_FORMATS`, or a frame does not fit MVN's header fields.
     """
-    if format != "native":
+    if format in AXIS_FORMATS:
+        raise SourceError(
+            f"{path}: a recording holds role positions; Axis sends joint rotations along a "
+            "calibrated skeleton, which a recording does not carry. Send the recording with "
+            "--format native, mvn or rokoko, or the BVH file it was made from with --format "
+            f"{format}"
+        )
+    if format not in RECORDING_FORMATS:
         raise SourceError(
             f"{path}: a recording holds role positions, not the bones --format {format} sends; "
-            "give --format native"
+            "give --format native, mvn or rokoko"
         )
     output, text = await _open_output(to, format)
     replay = RecordingSource(path, speed=speed, loop=loop)
@@ -547,31 +578,121 @@ async def send_recording(
             raise SourceError(f"{to}: a recording goes out as OSC packets; give format=slip")
         await replay.start()
         every_s = SKELETON_EVERY_S * (1.0 if speed == "max" else float(speed))
+        suit: RecordedEncoder | None = None
+        if format == "rokoko":
+            suit = _recorded_rokoko(_lz4_option(to))
+        elif format == "mvn":
+            suit = _recorded_mvn(path, every_s)
         streams: dict[str, _Stream] = {}
         n_frames = n_skeletons = 0
         async for frame in replay.events():
             if isinstance(frame, Mark):  # the receiver stamps it with the same frames' times
-                await output.send(encode_mark_request(frame.label, frame.stream))
+                if suit is None:  # a suit's stream carries no marks
+                    await output.send(encode_mark_request(frame.label, frame.stream))
                 continue
             if not isinstance(frame, Frame):
                 continue  # a recorded notice or reset: the receiver makes its own
             sent = _recorded_stream(streams, frame.stream, replay, every_s)
-            if sent.due(frame.t_s):
-                await output.send(sent.skeleton)
-                n_skeletons += 1
-            quaternion = None
-            if frame.pelvis_rotation is not None and sent.exact:
-                quaternion, sent.exact = wire_quaternion(frame.pelvis_rotation)
-            elif frame.pelvis_rotation is not None:  # once none was exact (a BVH replay's)
-                quaternion = Rotation.from_matrix(frame.pelvis_rotation).as_quat()
             counter = sent.n_frames if frame.counter is None else frame.counter
-            positions = frame.positions[sent.columns]
-            await output.send(encode_frame(frame.stream, counter, frame.t_s, positions, quaternion))
+            if suit is not None:
+                packets, n_heads = suit(frame, sent.roles, counter)
+            else:
+                packets, n_heads = _recorded_native(frame, sent, counter)
+            for packet in packets:
+                await output.send(packet)
+            n_skeletons += n_heads
             sent.n_frames, n_frames = sent.n_frames + 1, n_frames + 1
     finally:
         await output.close()
         await replay.close()
     return SendSummary(n_frames, n_skeletons, output.name)
+
+
+# A recorded frame, the joint of each of its roles and its counter -> packets, and how many of
+# them were skeletons or meta datagrams.
+RecordedEncoder = Callable[[Frame, tuple[str, ...], int], tuple[list[bytes], int]]
+
+
+def _recorded_native(frame: Frame, sent: _Stream, counter: int) -> tuple[list[bytes], int]:
+    head = [sent.skeleton] if sent.due(frame.t_s) else []
+    quaternion = None
+    if frame.pelvis_rotation is not None and sent.exact:
+        quaternion, sent.exact = wire_quaternion(frame.pelvis_rotation)
+    elif frame.pelvis_rotation is not None:  # once none was exact (a BVH replay's)
+        quaternion = Rotation.from_matrix(frame.pelvis_rotation).as_quat()
+    positions = frame.positions[sent.columns]
+    return [*head, encode_frame(frame.stream, counter, frame.t_s, positions, quaternion)], len(head)
+
+
+def _recorded_rokoko(compress: bool) -> RecordedEncoder:
+    """A recorded frame as one actor's JSON v3: the role joints' positions, the hip's rotation
+    the pelvis rotation (estimated as the engine does where none was recorded), every other
+    rotation the identity (a recording does not carry it)."""
+    mirror = np.diag([-1.0, 1.0, 1.0])  # right-handed -> Unity's left-handed frame
+
+    def encode(frame: Frame, roles: tuple[str, ...], counter: int) -> tuple[list[bytes], int]:
+        gloves, columns = _with_fingers(roles)
+        rotation = frame.pelvis_rotation
+        if rotation is None:
+            estimated, fault = pelvis_rotation_faults(frame.positions[None])
+            rotation = np.eye(3) if fault[0] else estimated[0]
+        quaternions = np.tile([0.0, 0.0, 0.0, 1.0], (len(columns), 1))
+        quaternions[PELVIS] = Rotation.from_matrix(mirror @ rotation @ mirror).as_quat()
+        datagram = rokoko.encode_scene(
+            frame.t_s, frame.stream, [rokoko.JOINTS[c] for c in columns],
+            frame.positions[columns] @ mirror, quaternions, gloves=gloves, compress=compress,
+        )  # fmt: skip
+        return [datagram], 0
+
+    return encode
+
+
+def _recorded_mvn(path: str | Path, every_s: float) -> RecordedEncoder:
+    """A recorded frame as one MVN sample of its stream's character: type 03 (points, y up,
+    centimetres) for a frame without a pelvis rotation; type 02 for one with it, the Pelvis
+    segment's quaternion that rotation and the others' the identity (a recording does not carry
+    them). Each role's position is on its segment (:data:`~mocap_stream.adapters.suits.mvn.
+    ROLE_SEGMENTS`; a finger of its own on the index finger's proximal phalanx, with 40 finger
+    segments in the header); the segments that fill no role are not sent. A stream takes a
+    character id for each of the two types it sends, named by the stream id (a meta datagram
+    before its first sample and then every ``every_s``)."""
+    characters: dict[tuple[str, bool], tuple[int, Callable[[float], bool]]] = {}
+    z_up = [2, 0, 1]  # y-up (x, y, z) -> MVN's (z, x, y): forward x, left y, up z
+
+    def encode(frame: Frame, roles: tuple[str, ...], counter: int) -> tuple[list[bytes], int]:
+        rotated = frame.pelvis_rotation is not None
+        if (frame.stream, rotated) not in characters:
+            if len(characters) > MVN_CHARACTER_MAX:
+                raise SourceError(f"{path}: more than {MVN_CHARACTER_MAX + 1} MVN characters")
+            characters[frame.stream, rotated] = (len(characters), _every(every_s))
+        character, due = characters[frame.stream, rotated]
+        time_ms = round(frame.t_s * 1000)
+        if not (0 <= time_ms <= MVN_U32 and 0 <= counter <= MVN_U32):
+            raise SourceError(
+                f"{path}: stream {frame.stream!r} frame {counter} at {frame.t_s} s: MVN's sample "
+                "counter and time code (ms) are 0 to 2^32 - 1"
+            )
+        head = [mvn.encode_meta(character, frame.stream)] if due(frame.t_s) else []
+        fingers, columns = _with_fingers(roles)
+        ids = mvn.ROLE_IDS.copy()
+        ids[list(mvn.FINGER_ROLES)] = mvn.FINGER_IDS  # no props
+        n_fingers = mvn.FINGER_SEGMENTS if any(fingers) else 0
+        positions = frame.positions[columns]
+        if frame.pelvis_rotation is None:
+            datagram = mvn.encode_points(
+                counter, time_ms, character, ids[columns], positions * 100.0, n_fingers=n_fingers
+            )
+        else:
+            quaternions = np.tile([1.0, 0.0, 0.0, 0.0], (len(columns), 1))  # w x y z
+            x, y, z, w = Rotation.from_matrix(frame.pelvis_rotation).as_quat()
+            quaternions[PELVIS] = [w, *np.array([x, y, z])[z_up]]
+            datagram = mvn.encode_pose(
+                counter, time_ms, character, ids[columns], positions[:, z_up], quaternions,
+                n_fingers=n_fingers,
+            )  # fmt: skip
+        return [*head, datagram], len(head)
+
+    return encode
 
 
 def _recorded_stream(
@@ -588,7 +709,7 @@ def _recorded_stream(
         )
         n_frames = 0 if sent is None else sent.n_frames
         sent = streams[stream] = _Stream(
-            key, encode_skeleton(stream, names), columns, _every(every_s), n_frames
+            key, encode_skeleton(stream, names), columns, per_role, _every(every_s), n_frames
         )
     return sent
 

@@ -29,14 +29,14 @@ next sample's is counted ``incomplete sample``.
 
 Roles from the 23 body segments (README "Xsens MVN"): Pelvis; Left/RightUpperLeg, LowerLeg,
 Foot, Toe; Left/RightUpperArm, ForeArm, Hand; Neck; Head. The finger is the index finger's
-proximal phalanx where the sample carries finger-tracking segments, else the hand. Props and the
-other segments are not used. The project's frames are y up: type 02's z-up positions and
-rotations are turned by the cyclic swap (x, y, z) -> (y, z, x) (a rotation, so handedness
-holds); 01 and 03 are y up already. Positions are kept in metres (01 and 03 divided by 100).
-The pelvis rotation is the Pelvis segment's quaternion (02); for 01 (the Euler order is not
-specified) and 03 (points only) the engine estimates it from the hips and neck. Type 03's points
-are virtual markers, not joints: each role takes the marker of its segment with the lowest local
-id, whichever marker set MVN sends; prefer 02.
+proximal phalanx where the sample carries finger-tracking segments (its points, for 03), else the
+hand. Props and the other segments are not used. The project's frames are y up: type 02's z-up
+positions and rotations are turned by the cyclic swap (x, y, z) -> (y, z, x) (a rotation, so
+handedness holds); 01 and 03 are y up already. Positions are kept in metres (01 and 03 divided
+by 100). The pelvis rotation is the Pelvis segment's quaternion (02); for 01 (the Euler order is
+not specified) and 03 (points only) the engine estimates it from the hips and neck. Type 03's
+points are virtual markers, not joints: each role takes the marker of its segment with the lowest
+local id, whichever marker set MVN sends; prefer 02.
 
 A character's pose type is the first one it sends; other pose types are counted. Time code (25),
 scale (13), joint angles and kinematics (20-24) are part of the protocol and ignored without a
@@ -268,7 +268,7 @@ class MvnDecoder:
             return [Invalid(stream, "segment count", f"{where}: a segment id comes twice")]
         wanted = ROLE_IDS.copy()
         names = list(ROLE_SEGMENTS)
-        if header.kind != b"03" and header.n_fingers:
+        if header.n_fingers:
             for role, finger_id, name in zip(FINGER_ROLES, FINGER_IDS, FINGER_NAMES, strict=True):
                 if np.any(unique == finger_id + header.n_props):
                     wanted[role], names[role] = finger_id + header.n_props, name
@@ -352,6 +352,37 @@ def encode_pose(
     payload = items.tobytes()
     head = HEADER.pack(
         b"MXTP02", sample, LAST_PART, len(items), time_ms, character, len(SEGMENTS), 0,
+        n_fingers, len(payload),
+    )  # fmt: skip
+    return head + payload
+
+
+def encode_points(
+    sample: int,
+    time_ms: int,
+    character: int,
+    segment_ids: Sequence[int] | np.ndarray,
+    positions_cm: np.ndarray,
+    *,
+    n_fingers: int = 0,
+) -> bytes:
+    """One sample as one MVN ``MXTP03`` datagram (point positions; 23 body segments, no props):
+    one point per segment, of local id 0 (point id 256 x segment id).
+
+    Parameters
+    ----------
+    segment_ids : sequence of int, (n_items,)
+    positions_cm : ndarray, (n_items, 3)
+        Y up, centimetres; float32 on the wire.
+    n_fingers : int
+        The header's finger-tracking segment count (0 or 40).
+    """
+    items = np.empty(len(segment_ids), dtype=_ITEMS[b"03"])
+    items["id"] = np.asarray(segment_ids) * 256
+    items["v"] = positions_cm
+    payload = items.tobytes()
+    head = HEADER.pack(
+        b"MXTP03", sample, LAST_PART, len(items), time_ms, character, len(SEGMENTS), 0,
         n_fingers, len(payload),
     )  # fmt: skip
     return head + payload
