@@ -131,6 +131,21 @@ def test_euler_and_point_samples_give_centimetres_as_metres_and_no_pelvis_rotati
     np.testing.assert_allclose(frame.positions, (positions_cm[np.array(ROLE_IDS) - 1] + 3) / 100)
 
 
+def test_point_samples_with_finger_tracking_take_the_index_proximal_phalanx_points() -> None:
+    """Type 03 of a sample with finger segments: the finger roles are the SecondPP's points (one
+    prop shifts the finger segment ids by one), the hands stay the hands."""
+    positions_cm = _f32(RNG.normal(scale=50.0, size=(23 + 1 + 40, 3)))
+    points = [(256 * (k + 1) + 2, *positions_cm[k]) for k in range(len(positions_cm))]
+    (frame,) = MvnDecoder().decode(mvn_datagrams("03", points, props=1, fingers=40)[0], 0.0, SENDER)
+    assert isinstance(frame, Frame) and frame.pelvis_rotation is None
+    finger_l, finger_r = ROLES.index("finger_l"), ROLES.index("finger_r")
+    left, right = 24 + 1 + 5, 44 + 1 + 5  # carpus + 5 after the prop: segment ids
+    np.testing.assert_allclose(frame.positions[finger_l], positions_cm[left - 1] / 100)
+    np.testing.assert_allclose(frame.positions[finger_r], positions_cm[right - 1] / 100)
+    wrist_l = ROLES.index("wrist_l")
+    np.testing.assert_allclose(frame.positions[wrist_l], positions_cm[ROLE_IDS[wrist_l] - 1] / 100)
+
+
 def test_split_samples_are_joined_in_any_order_and_an_incomplete_one_is_counted() -> None:
     positions, quaternions = _body()
     items = mvn_pose_items(positions, quaternions)
