@@ -12,7 +12,7 @@ import numpy as np
 from mocap_stream.adapters.files.bvh import load_replay
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.live.engine import Engine, Reference
-from mocap_stream.live.frames import Source
+from mocap_stream.live.frames import Event, Source
 from mocap_stream.live.results import Result, StreamStatus
 from mocap_stream.live.sinks import Sink
 from mocap_stream.method.bvh import parse_bvh, read_bvh
@@ -52,6 +52,29 @@ async def until(condition: Callable[[], bool], *, what: str = "the condition") -
         await asyncio.wait_for(poll(), TIMEOUT_S)
     except TimeoutError:
         raise AssertionError(f"timed out waiting for {what}") from None
+
+
+async def receive_while(
+    sending: Awaitable[object], source: Source, *, at_least: int | None = None
+) -> list[Event]:
+    """Everything the source yields while ``sending`` (a sender, a task or future) runs, and
+    after it until ``at_least`` events have come (:func:`until`), or for 0.2 s when no count is
+    given; then the source is closed."""
+    events: list[Event] = []
+
+    async def read() -> None:
+        async for event in source.events():
+            events.append(event)
+
+    reader = asyncio.create_task(read())
+    await sending
+    if at_least is None:
+        await asyncio.sleep(0.2)
+    else:
+        await until(lambda: len(events) >= at_least, what=f"{at_least} events")
+    await source.close()
+    await reader
+    return events
 
 
 def bound(source: OscUdpSource) -> bool:

@@ -30,8 +30,8 @@ from live_helpers import (
     clip_frames,
     engine_run,
     float32_pose_tolerance,
+    receive_while,
     total_frames,
-    until,
 )
 from suit_senders import MVN_ROLES, MVN_SEGMENTS, mvn_datagrams, mvn_meta, mvn_pose_items
 from synthetic import bvh_text, with_reference_pose
@@ -313,19 +313,11 @@ def test_send_gives_the_replays_frames_within_float32(tmp_path: Path) -> None:
         source = open_source("mvn://127.0.0.1:0")
         assert isinstance(source, OscUdpSource)
         await source.start()
-        events: list[Event] = []
-
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
-
-        reader = asyncio.create_task(read())
         to = f"mvn://127.0.0.1:{source.port}"
-        summary = await send_bvh(path, to, format="mvn", speed=40.0, stream="Solo")
+        sending = asyncio.ensure_future(send_bvh(path, to, format="mvn", speed=40.0, stream="Solo"))
+        events = await receive_while(sending, source, at_least=len(expected))
+        summary = sending.result()
         assert summary.n_frames == len(expected) and summary.n_skeletons >= 1
-        await until(lambda: len(events) >= len(expected), what="every frame")
-        await source.close()
-        await reader
         return events, expected
 
     events, expected = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))

@@ -34,8 +34,8 @@ from live_helpers import (
     clip_frames,
     engine_run,
     file_points,
+    receive_while,
     total_frames,
-    until,
 )
 
 SENDER = "127.0.0.1:7000"
@@ -264,22 +264,15 @@ def test_real_udp_from_python_osc_at_kinects_30_hz() -> None:
         source = open_source("osc://127.0.0.1:0?format=osceleton")
         assert isinstance(source, OscUdpSource)
         await source.start()
-        events: list[Event] = []
 
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
+        async def send() -> None:
+            with UDPClient("127.0.0.1", source.port) as client:
+                client.send(PyOscBundle(_user_bundle()))
+                for data in bundles:
+                    client.send(PyOscBundle(data))
+                    await asyncio.sleep(1 / 30)
 
-        reader = asyncio.create_task(read())
-        with UDPClient("127.0.0.1", source.port) as client:
-            client.send(PyOscBundle(_user_bundle()))
-            for data in bundles:
-                client.send(PyOscBundle(data))
-                await asyncio.sleep(1 / 30)
-        await until(lambda: len(events) >= n_frames + 1, what="the frames")
-        await source.close()
-        await reader
-        return events
+        return await receive_while(send(), source, at_least=n_frames + 1)
 
     events = asyncio.run(run())
     frames = _frames(events)

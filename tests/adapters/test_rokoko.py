@@ -41,8 +41,8 @@ from live_helpers import (
     engine_run,
     file_points,
     float32_pose_tolerance,
+    receive_while,
     total_frames,
-    until,
 )
 from suit_senders import (
     ROKOKO_BODY,
@@ -297,19 +297,13 @@ def _send_and_receive(path: Path, query: str) -> tuple[list[Event], list[Frame]]
         source = open_source("rokoko://127.0.0.1:0")
         assert isinstance(source, OscUdpSource)
         await source.start()
-        events: list[Event] = []
-
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
-
-        reader = asyncio.create_task(read())
         to = f"rokoko://127.0.0.1:{source.port}{query}"
-        summary = await send_bvh(path, to, format="rokoko", speed=40.0, stream="Solo")
+        sending = asyncio.ensure_future(
+            send_bvh(path, to, format="rokoko", speed=40.0, stream="Solo")
+        )
+        events = await receive_while(sending, source, at_least=len(expected))
+        summary = sending.result()
         assert summary.n_frames == len(expected) and summary.to == to.partition("?")[0]
-        await until(lambda: len(events) >= len(expected), what="every frame")
-        await source.close()
-        await reader
         return events, expected
 
     return asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))

@@ -20,6 +20,7 @@ from mocap_stream.live.frames import Event, Frame
 from mocap_stream.method.skeleton import LAYOUTS, ROLES, map_roles
 
 from conftest import TIMEOUT_S, require_shared
+from live_helpers import receive_while
 from synthetic import bvh_text, with_reference_pose
 
 
@@ -53,24 +54,6 @@ def _check_received(received: list[Event], path: Path, stream: str) -> None:
     )
 
 
-async def _receive_while(
-    sending: asyncio.Future[object] | asyncio.Task[object], source: OscUdpSource
-) -> list[Event]:
-    """Everything the source yields until the sender is done and 0.2 s of quiet follow."""
-    events: list[Event] = []
-
-    async def read() -> None:
-        async for event in source.events():
-            events.append(event)
-
-    reader = asyncio.create_task(read())
-    await sending
-    await asyncio.sleep(0.2)
-    await source.close()
-    await reader
-    return events
-
-
 @pytest.fixture
 def lead_in_file(tmp_path: Path) -> Path:
     path = tmp_path / "solo.bvh"
@@ -84,7 +67,7 @@ def test_send_delivers_every_frame(lead_in_file: Path) -> None:
         await source.start()
         to = f"osc://127.0.0.1:{source.port}"
         sending = asyncio.ensure_future(send_bvh(lead_in_file, to, speed=40.0))
-        events = await _receive_while(sending, source)
+        events = await receive_while(sending, source)
         return events, sending.result()
 
     events, summary = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
@@ -145,7 +128,7 @@ def test_the_command_line_sends_in_a_real_process(lead_in_file: Path) -> None:
             stdout=subprocess.PIPE,
         )
         communicating = asyncio.ensure_future(process.communicate())
-        events = await _receive_while(communicating, source)
+        events = await receive_while(communicating, source)
         return events, process.returncode, communicating.result()[0], to
 
     events, status, stdout, to = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
@@ -164,7 +147,7 @@ def test_shared_clips_over_the_wire(clip: str) -> None:
         to = f"osc://127.0.0.1:{source.port}"
         # a finite speed: at max the loop reads one datagram a turn while the sender writes 16,
         # and a loaded machine's socket buffer then overflows
-        return await _receive_while(asyncio.ensure_future(send_bvh(path, to, speed=20.0)), source)
+        return await receive_while(asyncio.ensure_future(send_bvh(path, to, speed=20.0)), source)
 
     _check_received(asyncio.run(asyncio.wait_for(run(), TIMEOUT_S)), path, path.stem)
 

@@ -21,11 +21,11 @@ from mocap_stream.adapters.files.bvh import BvhReplay
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.adapters.send import SendSummary, send_bvh
 from mocap_stream.cli.main import main
-from mocap_stream.live.frames import Event, Frame, Source
+from mocap_stream.live.frames import Event, Frame
 from mocap_stream.method.skeleton import ROLES
 
 from conftest import TIMEOUT_S
-from live_helpers import until
+from live_helpers import receive_while
 from synthetic import bvh_text, with_reference_pose
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])  # Unity's x against the file's
@@ -48,21 +48,6 @@ def _replayed(path: Path) -> list[Frame]:
     return asyncio.run(run())
 
 
-async def _receive(source: Source, sending: asyncio.Task[SendSummary], n: int) -> list[Event]:
-    events: list[Event] = []
-
-    async def read() -> None:
-        async for event in source.events():
-            events.append(event)
-
-    reader = asyncio.create_task(read())
-    await sending
-    await until(lambda: len(events) >= n, what=f"{n} events")
-    await source.close()
-    await reader
-    return events
-
-
 def _udp_run(path: Path, url: str, format_: str, n: int) -> tuple[list[Event], SendSummary]:
     async def run() -> tuple[list[Event], SendSummary]:
         source = open_source(url)
@@ -70,7 +55,7 @@ def _udp_run(path: Path, url: str, format_: str, n: int) -> tuple[list[Event], S
         await source.start()
         to = f"osc://127.0.0.1:{source.port}"
         sending = asyncio.create_task(send_bvh(path, to, format=format_, speed=40.0))
-        return await _receive(source, sending, n), sending.result()
+        return await receive_while(sending, source, at_least=n), sending.result()
 
     return asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
 
@@ -161,7 +146,7 @@ def test_send_to_a_serial_line(clip: Path, cable: NullModem, framing: str, forma
         sending = asyncio.create_task(
             send_bvh(clip, to, format=format_, speed=40.0, stream="board")
         )
-        return await _receive(source, sending, len(expected)), sending.result()
+        return await receive_while(sending, source, at_least=len(expected)), sending.result()
 
     events, summary = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
     frames = [e for e in events if isinstance(e, Frame)]
@@ -204,23 +189,14 @@ def test_the_command_line_sends_vmc_in_a_real_process(clip: Path) -> None:
         assert isinstance(source, OscUdpSource)
         await source.start()
         to = f"osc://127.0.0.1:{source.port}"
-        events: list[Event] = []
-
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
-
-        reader = asyncio.create_task(read())
         process = await asyncio.create_subprocess_exec(
             *(sys.executable, "-m", "mocap_stream", "send", str(clip), "--format", "vmc"),
             *("--to", to, "--speed", "30"),
             stdout=subprocess.PIPE,
         )
-        stdout, _ = await process.communicate()
-        await until(lambda: len(events) >= expected, what="the frames")
-        await source.close()
-        await reader
-        return events, process.returncode, stdout.decode(), to
+        communicating = asyncio.ensure_future(process.communicate())
+        events = await receive_while(communicating, source, at_least=expected)
+        return events, process.returncode, communicating.result()[0].decode(), to
 
     events, status, stdout, to = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
     assert status == 0 and stdout == f"{clip}: {expected} frames sent to {to}\n"

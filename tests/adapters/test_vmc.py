@@ -58,8 +58,8 @@ from live_helpers import (
     engine_run,
     file_points,
     global_poses,
+    receive_while,
     total_frames,
-    until,
 )
 
 SENDER = "127.0.0.1:39540"
@@ -647,23 +647,16 @@ def test_real_udp_at_a_senders_rate(rate_hz: int) -> None:
         source = open_source("osc://127.0.0.1:0?format=vmc")
         assert isinstance(source, OscUdpSource)
         await source.start()
-        events: list[Event] = []
 
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
+        async def send() -> None:
+            start = asyncio.get_running_loop().time()
+            with UDPClient("127.0.0.1", source.port) as client:
+                for k, data in enumerate(bundles):
+                    now = asyncio.get_running_loop().time()
+                    await asyncio.sleep(max(0.0, start + k / rate_hz - now))
+                    client.send(PyOscBundle(data))
 
-        reader = asyncio.create_task(read())
-        start = asyncio.get_running_loop().time()
-        with UDPClient("127.0.0.1", source.port) as client:
-            for k, data in enumerate(bundles):
-                now = asyncio.get_running_loop().time()
-                await asyncio.sleep(max(0.0, start + k / rate_hz - now))
-                client.send(PyOscBundle(data))
-        await until(lambda: len(events) >= n_frames, what=f"{n_frames} frames")
-        await source.close()
-        await reader
-        return events
+        return await receive_while(send(), source, at_least=n_frames)
 
     events = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
     assert all(isinstance(e, Frame) for e in events) and len(events) == n_frames
@@ -727,25 +720,19 @@ def _vmcp_over_udp(
         source = open_source("osc://127.0.0.1:0?format=vmc")
         assert isinstance(source, OscUdpSource)
         await source.start()
-        events: list[Event] = []
-
-        async def read() -> None:
-            async for event in source.events():
-                events.append(event)
-
-        reader = asyncio.create_task(read())
         sender = osc.create_sender("127.0.0.1", source.port, f"to {source.port}").open()
-        for frame in sends:
-            for packet in frame:
-                sender.send(tuple(packet))
-                osc.run()  # this backend sends one datagram per run
-            await asyncio.sleep(1 / 60)
-        await until(lambda: len(events) >= n_events, what=f"{n_events} events")
+
+        async def send() -> None:
+            for frame in sends:
+                for packet in frame:
+                    sender.send(tuple(packet))
+                    osc.run()  # this backend sends one datagram per run
+                await asyncio.sleep(1 / 60)
+
+        events = await receive_while(send(), source, at_least=n_events)
         leaked = osc.backend.get_channel(sender.name).udpsock
         sender.close()
         leaked.close()  # osc4py3's channel forgets its socket without closing it
-        await source.close()
-        await reader
         return events
 
     return asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
