@@ -38,8 +38,9 @@ frame becomes (``format``):
 
 A recording (:func:`send_recording`) plays every stream as recorded, at the session's pace
 (:class:`~mocap_stream.adapters.files.recording.RecordingSource`). It holds each frame's role
-positions and pelvis rotation (when one came), not the bones VMC and OSCeleton send, nor the joint
-rotations along a calibrated skeleton that Axis sends: it goes out as
+positions and pelvis rotation (when one came), at the times they came: not the bones VMC and
+OSCeleton send, nor the joint rotations along a calibrated skeleton, timed by frame index at a
+fixed rate, that Axis sends. It goes out as
 
 - ``native``: per stream its skeleton, again every second and whenever it changes, under the
   sender's own joint names (Unity's for a stream recorded without them), its frames, and its marks
@@ -561,10 +562,10 @@ async def send_recording(
     """
     if format in AXIS_FORMATS:
         raise SourceError(
-            f"{path}: a recording holds role positions; Axis sends joint rotations along a "
-            "calibrated skeleton, which a recording does not carry. Send the recording with "
-            "--format native, mvn or rokoko, or the BVH file it was made from with --format "
-            f"{format}"
+            f"{path}: a recording holds role positions at the times they came; Axis sends joint "
+            "rotations along a calibrated skeleton, timed by frame index at a fixed rate. Send "
+            "the recording with --format native, mvn or rokoko, or the BVH file it was made "
+            f"from with --format {format}"
         )
     if format not in RECORDING_FORMATS:
         raise SourceError(

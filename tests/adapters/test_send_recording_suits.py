@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,7 @@ from mocap_stream.adapters.files.bvh import BvhReplay
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.adapters.send import send_file
 from mocap_stream.cli.main import main
+from mocap_stream.errors import SourceError
 from mocap_stream.live.frames import Event, Frame
 from mocap_stream.live.results import Result
 from mocap_stream.method.windows import stream_window_points
@@ -37,26 +38,33 @@ from synthetic import bvh_text
 CLIPS = ["modern_dance/cmu_05_06.bvh", "bow/bandai1_bow_happy_001.bvh"]
 
 
-class PositionsOnlyReplay(BvhReplay):
-    """A BVH replay without the pelvis rotation, as a source of positions only sends it."""
+class ChangedReplay(BvhReplay):
+    """A BVH replay whose frames are changed by ``change`` (as another kind of source sends
+    them)."""
+
+    def __init__(self, path: Path, change: Callable[[Frame], Frame]) -> None:
+        super().__init__(path, speed="max")
+        self.change = change
 
     async def events(self) -> AsyncIterator[Event]:
         async for event in super().events():
-            if isinstance(event, Frame):
-                event = dataclasses.replace(event, pelvis_rotation=None)
-            yield event
+            yield self.change(event) if isinstance(event, Frame) else event
 
 
-def _record_positions_only(path: Path, out: Path) -> Path:
+def _record_changed(path: Path, out: Path, change: Callable[[Frame], Frame]) -> Path:
     async def session() -> None:
         recorder = Recorder(out)
-        source = PositionsOnlyReplay(path, speed="max")
+        source = ChangedReplay(path, change)
         recorder.attach(source, f"bvh:{path}")
         await RecordingSession(recorder).run([source], [recorder])
         await recorder.close()
 
     asyncio.run(session())
     return out
+
+
+def _positions_only(frame: Frame) -> Frame:
+    return dataclasses.replace(frame, pelvis_rotation=None)
 
 
 def _points(recording: Path, format_: str, n_frames: int, query: str = "") -> list[Result]:
@@ -85,7 +93,7 @@ def _recordings(tmp_path: Path, clip_name: str) -> tuple[Path, Path, Path]:
     path = require_shared() / clip_name
     stem = path.stem
     rotated = record_take(path, tmp_path / f"{stem}-rotated.mrec", {})
-    positions_only = _record_positions_only(path, tmp_path / f"{stem}-positions.mrec")
+    positions_only = _record_changed(path, tmp_path / f"{stem}-positions.mrec", _positions_only)
     return path, rotated, positions_only
 
 
@@ -147,3 +155,15 @@ def test_a_recording_is_not_sent_as_axis_and_the_error_says_why(
         assert code == 1 and str(recording) in error
         assert "Axis sends joint rotations along a calibrated skeleton" in error
         assert "--format native, mvn or rokoko" in error
+
+
+def test_a_time_beyond_mvns_time_code_is_refused_naming_the_stream(tmp_path: Path) -> None:
+    """MVN's time code is a u32 of milliseconds (49.7 days): a stream timed by the epoch does not
+    fit, and the send says so rather than wrapping."""
+    path = tmp_path / "solo.bvh"
+    path.write_text(bvh_text(n_frames=30))
+    epoch = _record_changed(
+        path, tmp_path / "epoch.mrec", lambda f: dataclasses.replace(f, t_s=f.t_s + 1.7e9)
+    )
+    with pytest.raises(SourceError, match=r"epoch\.mrec: stream 'solo' .*0 to 2\^32 - 1"):
+        asyncio.run(send_file(epoch, "mvn://127.0.0.1:9", format="mvn", speed="max"))
