@@ -151,6 +151,7 @@ def send_axis(n_streams: int, port: int, seconds: float, rate_hz: float) -> None
     times_s = np.arange(n_frames) / rate_hz
     frames = [datagrams(times_s, k) for k in range(n_streams)]
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    print("ready", flush=True)  # what came before (making the datagrams) is not timed
     start = time.monotonic()
     for i in range(n_frames):
         delay = start + i / rate_hz - time.monotonic()
