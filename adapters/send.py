@@ -652,11 +652,11 @@ def _recorded_mvn(path: str | Path, every_s: float) -> RecordedEncoder:
     """A recorded frame as one MVN sample of its stream's character: type 03 (points, y up,
     centimetres) for a frame without a pelvis rotation; type 02 for one with it, the Pelvis
     segment's quaternion that rotation and the others' the identity (a recording does not carry
-    them). Each role's position is on its segment (:data:`~mocap_stream.adapters.suits.mvn.
-    ROLE_SEGMENTS`; a finger of its own on the index finger's proximal phalanx, with 40 finger
-    segments in the header); the segments that fill no role are not sent. A stream takes a
-    character id for each of the two types it sends, named by the stream id (a meta datagram
-    before its first sample and then every ``every_s``)."""
+    them). Each role's position is on its segment (``mvn.ROLE_SEGMENTS``; a finger of its own on
+    the index finger's proximal phalanx, with 40 finger segments in the header); the segments that
+    fill no role are not sent. A stream takes a character id for each of the two types it sends,
+    named by the stream id (a meta datagram before its first sample and then every
+    ``every_s``)."""
     characters: dict[tuple[str, bool], tuple[int, Callable[[float], bool]]] = {}
     z_up = [2, 0, 1]  # y-up (x, y, z) -> MVN's (z, x, y): forward x, left y, up z
 
