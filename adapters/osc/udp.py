@@ -35,7 +35,15 @@ from collections.abc import AsyncIterator
 from mocap_stream.adapters.addresses import exposure_warning
 from mocap_stream.adapters.decoder import Decoder
 from mocap_stream.errors import SourceError
-from mocap_stream.live.frames import Event, Invalid, PacketTap, Reset, Skeleton, Source
+from mocap_stream.live.frames import (
+    KERNEL_DROPPED,
+    Event,
+    Invalid,
+    PacketTap,
+    Reset,
+    Skeleton,
+    Source,
+)
 
 QUEUE_SIZE = 10_000  # events; at 120 Hz, 32 streams fill it in 2.6 s of a stalled reader
 # Asked of the kernel so that bursts wait in the socket rather than being lost; Linux grants at
@@ -46,7 +54,6 @@ MAX_DATAGRAM_BYTES = 65_535
 # Linux's SO_RXQ_OVFL (40 where the socket module lacks the name): each datagram read then
 # carries the socket's count of datagrams dropped so far, as a uint32.
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
-KERNEL_DROPPED = "kernel dropped"
 
 
 class OscUdpSource(Source):

@@ -11,7 +11,9 @@ clock and counter go back together) restarts its stream: a "reset" status, then 
 again. Taps (a recorder) see every event as a source yields it, before the queue; like sinks, they
 must not block. A mark is stamped with the performers' last frame times as it leaves its source
 (:class:`~mocap_stream.live.frames.MarkTimes`, one for all sources), so that taps and sinks see
-the same moment; auxiliary sources (the keyboard, a control port) do not keep a run going.
+the same moment; auxiliary sources (the keyboard, a control port) do not keep a run going. A
+source that reports kernel drops (``Invalid`` with reason ``"kernel dropped"``) is said ``busy``,
+a status named after the source, at most every :data:`BUSY_EVERY_S`.
 """
 
 from __future__ import annotations
@@ -27,7 +29,16 @@ import numpy as np
 from mocap_stream.archive.evaluate import nearest
 from mocap_stream.archive.format import Archive
 from mocap_stream.errors import FeatureError
-from mocap_stream.live.frames import Event, Frame, Invalid, Mark, MarkTimes, Reset, Source
+from mocap_stream.live.frames import (
+    KERNEL_DROPPED,
+    Event,
+    Frame,
+    Invalid,
+    Mark,
+    MarkTimes,
+    Reset,
+    Source,
+)
 from mocap_stream.live.lifecycle import started, warn
 from mocap_stream.live.results import Result, State, StreamStatus
 from mocap_stream.live.ring import DueWindow, Pose, StreamBuffer, StreamCounts, pose_frames
@@ -43,6 +54,9 @@ SCORE_CHUNK = 8
 # up to this many; the rest are counted together, so invented stream ids cannot grow memory.
 MAX_UNHEARD = 64
 UNHEARD = "(other streams without a frame)"
+# A source whose frames the kernel drops is said busy (a status) at most this often, seconds:
+# under load a line a turn would add to the load; the newest count follows within this time.
+BUSY_EVERY_S = 1.0
 Tap = Callable[[Source, Event], None]  # sees each event and the source it came from
 
 
@@ -160,6 +174,8 @@ class Engine:
         self._sinks: list[Sink] = []
         self._due: list[tuple[str, DueWindow, Health]] = []
         self._mark_times = MarkTimes()
+        self._busy_said_s: dict[str, float] = {}  # per source: when it was last said busy
+        self._busy_unsaid: set[str] = set()  # sources with kernel drops not yet said
 
     async def run(self, sources: Sequence[Source], sinks: Sequence[Sink]) -> None:
         """Start every source, then serve until all of them end (or the task is cancelled).
@@ -233,6 +249,8 @@ class Engine:
             if isinstance(event, Invalid):
                 heard = self._state_of_invalid(event.stream)
                 self._count_invalid(heard, event.reason, event.detail, event.count)
+                if event.reason == KERNEL_DROPPED:
+                    self._busy_unsaid.add(event.stream)
                 continue
             if isinstance(event, Mark):
                 self._say_mark(event)
@@ -245,6 +263,8 @@ class Engine:
                 self._reset(state, event.stream, event.reason)
             else:
                 self._take(event, next(poses), state)
+        if self._busy_unsaid:
+            self._say_busy()
 
     def _state_of_invalid(self, stream: str) -> StreamState:
         """The state bad input for ``stream`` is counted in: its own, unless it has never had a
@@ -352,6 +372,22 @@ class Engine:
                 self._sinks.remove(sink)
                 self.warn(f"mocap-stream: a sink failed and was removed: {exc!r}")
 
+    def _say_busy(self) -> None:
+        """Say each source with kernel drops not yet said busy, unless said within
+        :data:`BUSY_EVERY_S`: the count so far, in the reason."""
+        now_s = self.clock()
+        for source in list(self._busy_unsaid):
+            if now_s - self._busy_said_s.get(source, -math.inf) < BUSY_EVERY_S:
+                continue
+            self._busy_unsaid.discard(source)
+            self._busy_said_s[source] = now_s
+            state = self._state_of_invalid(source)
+            n = state.counts.invalid.get(KERNEL_DROPPED, 0)
+            reason = (
+                f"the computer is too busy: {n} frames dropped by the system before they were read"
+            )
+            self._say(StreamStatus(source, State.BUSY, reason))
+
     def _say_mark(self, mark: Mark) -> None:
         for sink in list(self._sinks):
             try:
@@ -363,6 +399,8 @@ class Engine:
     async def _watch_stale(self) -> None:
         while True:
             await asyncio.sleep(self.config.max_gap_s / 2)
+            if self._busy_unsaid:
+                self._say_busy()
             now_s = self.clock()
             for name, state in self.streams.items():
                 silent_s = now_s - state.last_arrival_s

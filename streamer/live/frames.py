@@ -46,6 +46,11 @@ class Frame:
     pelvis_rotation: np.ndarray | None = None
 
 
+# The Invalid reason of datagrams the kernel dropped before this process read them (the
+# computer is too busy); its count is how many.
+KERNEL_DROPPED = "kernel dropped"
+
+
 @dataclass(frozen=True)
 class Invalid:
     """Input a source could not use (counted per stream and reason, never fatal).

@@ -81,11 +81,14 @@ class State(enum.StrEnum):
     LIVE = "live"  # a full window of frames: it gives points
     STALE = "stale"  # a gap or a silence: no points until a full window again
     RESET = "reset"  # the sender restarted; "new" follows
+    # not a performer's state: a source whose frames the system dropped before they were read
+    BUSY = "busy"
 
 
 @dataclass(frozen=True)
 class StreamStatus:
-    """A stream appeared, went stale, came back, or restarted.
+    """A stream appeared, went stale, came back, or restarted; or (``BUSY``, named after the
+    source) the system dropped a source's frames before they were read.
 
     Attributes
     ----------

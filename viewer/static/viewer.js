@@ -125,7 +125,8 @@ function onHello(message) {
   if (!message.archive.has_clouds) state.view = "clips";
   const known = new Set(message.streams.map((s) => s.stream));
   for (const id of [...state.streams.keys()]) if (!known.has(id)) state.streams.delete(id);
-  for (const s of message.streams) streamOf(s.stream, s.state, s.reason);
+  for (const s of message.streams) if (s.state !== "busy") streamOf(s.stream, s.state, s.reason);
+  busyFromHello(message.streams);
   state.bounds = null;
   if (message.config === null) setConnection("offline · no live source", "");
   else setConnection("live", "up");
@@ -161,6 +162,7 @@ function onPoint(p) {
 }
 
 function onStream(m) {
+  if (m.state === "busy") return onBusy(m);
   const s = streamOf(m.stream, m.state, m.reason);
   if (m.state === "reset" || m.state === "new") {
     s.trail = [];
@@ -168,6 +170,31 @@ function onStream(m) {
     s.newAtMs = performance.now();
   }
   listDirty = true;
+}
+
+// ---------------------------------------------------------------- a busy computer
+
+// Per source: why its frames were dropped by the system before they were read ("the computer is
+// too busy: N frames dropped ..."). A source, not a performer: it has no card of its own.
+const busy = new Map();
+hook.busy = busy;
+
+function busyFromHello(streams) {
+  busy.clear();
+  for (const s of streams) if (s.state === "busy") busy.set(s.stream, s.reason);
+  renderBusy();
+}
+
+function onBusy(m) {
+  busy.set(m.stream, m.reason);
+  renderBusy();
+}
+
+function renderBusy() {
+  const list = $("busy");
+  list.replaceChildren();
+  list.hidden = busy.size === 0;
+  for (const [source, reason] of busy) list.append(el("li", "busy", source + ": " + reason));
 }
 
 function onSpectrum(m) {
