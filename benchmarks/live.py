@@ -29,9 +29,13 @@ positions only, as position-only senders do, so the engine estimates every pelvi
 ``--through watch``: the engine is the real ``mocap-stream watch --source osc://... --json``, a
 subprocess on the first core writing its points to a file; its points are counted there and its
 frames, losses and kernel drops read from the summary it prints when stopped (no per-window time
-then). ``--contend``: a CPU-bound process pinned to the engine's core for the whole run. Every
-table is headed by this machine's bare FFT time, so that figures compare across machines as
-ratios.
+then). ``--through serve``: the same with the real ``mocap-stream serve --source osc://...`` on
+the first core, its points counted by a real websocket client on its viewer port (a process of
+this script on the second core, beside the sender; ``points`` is what that page received, of
+those the summary says were served: a page that lags skips to the newest point), its frames,
+losses and kernel drops read from its summary. ``--contend``: a CPU-bound process pinned to the
+engine's core for the whole run. Every table is headed by this machine's bare FFT time, so that
+figures compare across machines as ratios.
 
 ``--lsl`` (the ``lsl`` extra): then, beside those, the same counts of performers as LSL streams
 from another process, one ``lsl:`` inlet each (``benchmarks/lsl.py`` measures them): frames
@@ -44,6 +48,7 @@ per second one inlet takes, and push-to-result latency (median, p99) with the fr
     .venv/bin/python benchmarks/live.py --format axis --rate-hz 120 [--streams 1,8,32]
     .venv/bin/python benchmarks/live.py --lsl [--streams 1,8,32]
     .venv/bin/python benchmarks/live.py --through watch --skeleton cmu31 --no-pelvis [--contend]
+    .venv/bin/python benchmarks/live.py --through serve [--streams 8,32,64] [--contend]
 """
 
 from __future__ import annotations
@@ -286,9 +291,14 @@ async def run(reference: Reference, n_streams: int, args: argparse.Namespace) ->
     }
 
 
-SUMMARY_LINE = re.compile(r"^mocap-stream: (\S+): (\d+) frames, (\d+) points; .*dropped (\d+);")
+SUMMARY_LINE = re.compile(r"^mocap-stream: (\S+): (\d+) frames, (\d+) points[;:] .*dropped (\d+);")
 
 
+THROUGH = {
+    "engine": "engine",
+    "watch": "mocap-stream watch --json",
+    "serve": "mocap-stream serve, one websocket page",
+}
 WATCH_URLS = {
     "native": "osc://127.0.0.1:{port}",
     "vmc": "osc://127.0.0.1:{port}?format=vmc",
@@ -340,6 +350,79 @@ def run_watch(n_streams: int, args: argparse.Namespace) -> dict:
         "cpu": cpu / wall,
         "points": len(latency_ms),
     }
+
+
+def run_serve(n_streams: int, args: argparse.Namespace) -> dict:
+    """``mocap-stream serve`` as a subprocess on the first core; its points counted by a real
+    websocket client on its viewer port (a process of this script on the second core, beside
+    the sender), its frames, losses and kernel drops read from the summary it prints when
+    stopped."""
+    port = free_udp_port()
+    url = WATCH_URLS[args.format].format(port=port)
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "mocap_stream", "serve", "--port", "0", "--source", url],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {0}),
+    )  # fmt: skip
+    assert serve.stdout is not None
+    found = re.search(r"http://127\.0\.0\.1:(\d+)/", serve.stdout.readline())
+    assert found, "serve printed no viewer address"
+    while not udp_port_taken(port):
+        time.sleep(0.05)
+    page = subprocess.Popen(
+        [sys.executable, __file__, "--page", found.group(1)], stdout=subprocess.PIPE, text=True
+    )
+    assert page.stdout is not None
+    page.stdout.readline()  # "ready": its hello came
+    sender = subprocess.Popen(
+        sender_command(args, n_streams, port), stdout=subprocess.PIPE, text=True
+    )
+    assert sender.stdout is not None
+    sender.stdout.readline()  # "ready": timed from its first datagram
+    cpu0, wall0 = process_cpu_s(serve.pid), time.monotonic()
+    sent_line, _ = sender.communicate()
+    time.sleep(0.5)  # the last datagrams
+    cpu, wall = process_cpu_s(serve.pid) - cpu0, time.monotonic() - wall0
+    serve.send_signal(signal.SIGINT)  # it closes the page's socket, which then reports
+    _, errors = serve.communicate(timeout=60)
+    seen, _ = page.communicate(timeout=60)
+    latency_ms = json.loads(seen)["latency_ms"]
+    frames = gaps = served = 0
+    for line in errors.splitlines():
+        if (match := SUMMARY_LINE.match(line)) and not match.group(1).startswith(url[:6]):
+            frames += int(match.group(2))
+            served += int(match.group(3))
+            gaps += int(match.group(4))
+    kernel = sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors))
+    sent = int(sent_line.split()[-1]) * n_streams
+    return {
+        "update_us": [np.nan] * 2,
+        "latency_ms": np.percentile(latency_ms, [50, 99]) if latency_ms else [np.nan] * 2,
+        "lost": sent - frames,
+        "gaps": gaps,
+        "kernel": kernel,
+        "cpu": cpu / wall,
+        "points": len(latency_ms),
+        "served": served,
+    }
+
+
+def count_points(port: int) -> None:
+    """The page process: a websocket client on the viewer's ``port`` that keeps every point's
+    latency until the server closes the socket, then prints them as JSON."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    latency_ms: list[float] = []
+    with connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as page:
+        page.recv()  # the hello
+        print("ready", flush=True)
+        with contextlib.suppress(ConnectionClosed):
+            while True:
+                message = json.loads(page.recv())
+                if message["type"] == "point":
+                    latency_ms.append(message["latency_ms"])
+    print(json.dumps({"latency_ms": latency_ms}), flush=True)
 
 
 def free_udp_port() -> int:
@@ -398,12 +481,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--format", choices=(*DECODERS, "axis"), default="native")
     parser.add_argument("--skeleton", choices=tuple(SKELETONS), default="unity19")
     parser.add_argument("--no-pelvis", action="store_true", help="positions only (native)")
-    parser.add_argument("--through", choices=("engine", "watch"), default="engine")
+    parser.add_argument("--through", choices=("engine", "watch", "serve"), default="engine")
     parser.add_argument("--contend", action="store_true", help="a busy loop on the engine's core")
     parser.add_argument("--lsl", action="store_true", help="LSL inlets too, beside OSC")
     parser.add_argument("--send", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--page", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.page is not None:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, {1})
+        count_points(args.page)
+        return 0
     if args.format != "native" and (args.skeleton != "unity19" or args.no_pelvis):
         parser.error("--skeleton and --no-pelvis are the native format's")
     if args.send is not None:
@@ -443,7 +532,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"decode per frame: {name:<40} {us:8.1f} us")
     skeleton = f" {args.skeleton}{', no pelvis' if args.no_pelvis else ''}"
     print(
-        f"{'mocap-stream watch --json' if args.through == 'watch' else 'engine'} on one core"
+        f"{THROUGH[args.through]} on one core"
         f"{' shared with a busy loop' if args.contend else ''}; {args.format}"
         f"{skeleton if args.format == 'native' else ''}, {args.rate_hz:g} Hz per stream for "
         f"{args.seconds:g} s; window "
@@ -462,13 +551,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         with contending(args.contend):
             if args.through == "watch":
                 r = run_watch(n, args)
+            elif args.through == "serve":
+                r = run_serve(n, args)
             else:
                 r = asyncio.run(run(reference, n, args))
         print(
             f"{n:>7} {r['update_us'][0]:>13.1f} {r['update_us'][1]:>6.1f} "
             f"{r['update_us'][0] / fft_us:>6.1f} {r['latency_ms'][0]:>14.2f} "
             f"{r['latency_ms'][1]:>6.2f} {r['lost']:>6} {r['gaps']:>5} {r['kernel']:>6} "
-            f"{r['cpu']:>5.0%} {r['points']:>7}",
+            f"{r['cpu']:>5.0%} {r['points']:>7}"
+            f"{'' if 'served' not in r else ' of ' + str(r['served']) + ' served'}",
             flush=True,
         )
     if args.lsl:
