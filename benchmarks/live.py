@@ -24,8 +24,10 @@ each a binary BVH-broadcast frame of Axis Neuron's 59 joints without displacemen
 (``benchmarks/axis_load.py``, whose decode costs per frame are printed first); the frame index is
 the counter, so gaps show. Axis broadcasts at 60 to 120 Hz.
 ``--skeleton cmu31``: the native senders declare a 31-joint CMU skeleton (the joints beyond the
-roles at the pelvis), ``unity19`` (the default) one joint per role; ``--no-pelvis``: they send
-positions only, as position-only senders do, so the engine estimates every pelvis rotation.
+roles at the pelvis), ``vmc55`` Unity's 55 HumanBodyBones (as VMC senders send them; the bones
+beyond the roles at the pelvis), ``unity19`` (the default) one joint per role; ``--no-pelvis``:
+they send positions only, as position-only senders do, so the engine estimates every pelvis
+rotation.
 ``--through watch``: the engine is the real ``mocap-stream watch --source osc://... --json``, a
 subprocess on the first core writing its points to a file; its points are counted there and its
 frames, losses and kernel drops read from the summary it prints when stopped (no per-window time
@@ -49,6 +51,7 @@ per second one inlet takes, and push-to-result latency (median, p99) with the fr
     .venv/bin/python benchmarks/live.py --lsl [--streams 1,8,32]
     .venv/bin/python benchmarks/live.py --through watch --skeleton cmu31 --no-pelvis [--contend]
     .venv/bin/python benchmarks/live.py --through serve [--streams 8,32,64] [--contend]
+    .venv/bin/python benchmarks/live.py --skeleton vmc55 [--through watch|serve]
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ from pathlib import Path
 import numpy as np
 from mocap_stream.adapters.decoder import Decoder
 from mocap_stream.adapters.files.demo_motion import demo_frames
+from mocap_stream.adapters.osc.humanoid import BONES
 from mocap_stream.adapters.osc.native import NativeDecoder, encode_frame, encode_skeleton
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.adapters.osc.vmc import VmcDecoder
@@ -83,11 +87,12 @@ from mocap_stream.archive.format import default_archive_path, load_archive
 from mocap_stream.live.engine import Engine, Reference
 from mocap_stream.live.results import Result, StreamStatus
 from mocap_stream.live.sinks import Sink
-from mocap_stream.method.skeleton import LAYOUTS, ROLES
+from mocap_stream.method.skeleton import LAYOUTS, ROLES, map_roles
 from mocap_stream.method.windows import window_features
 from scipy.spatial.transform import Rotation
 
-# the senders' skeletons: one distinct name per role, or CMU's 31 joints (cmu-mb names)
+# the senders' skeletons: one distinct name per role, CMU's 31 joints (cmu-mb names), or
+# Unity's 55 HumanBodyBones as VMC senders name them, in Unity's order
 SKELETONS = {
     "unity19": [LAYOUTS["unity"][role][0] for role in ROLES],
     "cmu31": (
@@ -96,6 +101,7 @@ SKELETONS = {
         "LeftForeArm LeftHand LeftFingerBase LeftHandIndex1 LThumb RightShoulder RightArm "
         "RightForeArm RightHand RightFingerBase RightHandIndex1 RThumb"
     ).split(),
+    "vmc55": list(BONES),
 }
 
 
@@ -186,8 +192,7 @@ def send(
     t_s = np.arange(n_frames) / rate_hz
     offsets = np.arange(n_streams) * 60.0 / max(n_streams, 1)  # each in another demo phase
     names = SKELETONS[skeleton]
-    role_joints = [names.index(LAYOUTS["unity" if skeleton == "unity19" else "cmu-mb"][role][0])
-                   for role in ROLES]  # fmt: skip
+    role_joints = map_roles(names).indices  # where the receiver reads each role
     packets = []
     for k in range(n_streams):
         positions, rotation = demo_frames(t_s + offsets[k])
