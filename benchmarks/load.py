@@ -7,7 +7,9 @@ pages in page processes, for --minutes; a line of figures every --every-s second
   performers who start at different moments, so that windows end spread over the hop). Frame n
   is due at ``start + n / rate_hz`` on CLOCK_MONOTONIC, one clock for every process of the
   machine, and is stamped with that time; a point's ``t_s`` is then the due time of the frame
-  that completed its window.
+  that completed its window. ``--in-step``: every stream starts on the same tick instead, so
+  that all performers' windows end at the same instant (the fan-out's worst case: every point of
+  a hop at once).
 - The pages are minimal websocket clients on plain sockets (``fanout.py`` says why not a
   library's), each selecting the first stream as the viewer page does, so that each also gets
   that stream's spectrum every hop; pings are answered.
@@ -28,7 +30,7 @@ The final line adds the engine's own summary (frames taken per stream against th
 Run from the repo root (ten minutes; ``tests/system/test_load.py`` runs one minute):
 
     .venv/bin/python benchmarks/load.py [--minutes 10] [--every-s 60] [--streams 32]
-        [--rate-hz 120] [--pages 200] [--per-process 100]
+        [--rate-hz 120] [--pages 200] [--per-process 100] [--in-step]
 """
 
 from __future__ import annotations
@@ -79,15 +81,18 @@ def stream_ids(n: int) -> list[str]:
 # ---------------------------------------------------------------- the sender
 
 
-def sender_main(pipe: Connection, udp_port: int, n_streams: int, rate_hz: float) -> None:
+def sender_main(
+    pipe: Connection, udp_port: int, n_streams: int, rate_hz: float, in_step: bool
+) -> None:
     """Send every stream's frames until told to stop; answer each "report" with the frames sent
-    per stream and how far behind its due time each tick went out (ms)."""
+    per stream and how far behind its due time each tick went out (ms). ``in_step``: every
+    stream from the first tick, else each started a share of a hop after the one before."""
     positions, quaternions = loop_frames(rate_hz)
     n_loop = positions.shape[0]
     streams = stream_ids(n_streams)
     skeletons = [encode_skeleton(s, JOINT_NAMES) for s in streams]
     per_hop = round(HOP_S * rate_hz)
-    first_tick = [k * per_hop // n_streams for k in range(n_streams)]  # spread over one hop
+    first_tick = [0 if in_step else k * per_hop // n_streams for k in range(n_streams)]
     phase = [k * n_loop // n_streams for k in range(n_streams)]
     sent = [0] * n_streams
     behind_ms = array("d")
@@ -295,7 +300,9 @@ def percentiles(histogram: np.ndarray, values: np.ndarray | None = None) -> list
 class Rig:
     """The serve process, the sender and the page processes; figures by interval."""
 
-    def __init__(self, n_streams: int, rate_hz: float, n_pages: int, per_process: int) -> None:
+    def __init__(
+        self, n_streams: int, rate_hz: float, n_pages: int, per_process: int, in_step: bool
+    ) -> None:
         self.n_streams, self.rate_hz, self.n_pages = n_streams, rate_hz, n_pages
         self.udp_port = free_udp_port()
         self.serve = subprocess.Popen(
@@ -325,7 +332,7 @@ class Rig:
             assert pipe.recv() == "connected"
         self.sender_pipe, theirs = ctx.Pipe()
         self.sender = ctx.Process(
-            target=sender_main, args=(theirs, self.udp_port, n_streams, rate_hz)
+            target=sender_main, args=(theirs, self.udp_port, n_streams, rate_hz, in_step)
         )
         self.sender.start()
         self.start_s = time.monotonic()
@@ -438,14 +445,16 @@ def main() -> int:
     parser.add_argument("--rate-hz", type=float, default=120.0)
     parser.add_argument("--pages", type=int, default=200)
     parser.add_argument("--per-process", type=int, default=100, help="pages per process")
+    parser.add_argument("--in-step", action="store_true", help="every window ends at once")
     args = parser.parse_args()
     print(
         f"# {args.streams} performers at {args.rate_hz:g} Hz into `mocap-stream serve`, "
-        f"{args.pages} pages, {args.minutes:g} min; {os.cpu_count()} cores, load average "
+        f"{args.pages} pages, {args.minutes:g} min{', in step' if args.in_step else ''}; "
+        f"{os.cpu_count()} cores, load average "
         f"{Path('/proc/loadavg').read_text().split()[0]} before",
         flush=True,
     )
-    rig = Rig(args.streams, args.rate_hz, args.pages, args.per_process)
+    rig = Rig(args.streams, args.rate_hz, args.pages, args.per_process, args.in_step)
     end_s = rig.start_s + 60.0 * args.minutes
     next_s = rig.start_s + args.every_s
     while True:
