@@ -235,7 +235,7 @@ def test_a_state_prints_and_serialises_as_its_word() -> None:
         '{"type": "stream", "v": 1, "stream": "a", "state": "stale", "reason": '
         '"no frame for 0.61 s"}'
     )
-    assert [str(state) for state in State] == ["new", "live", "stale", "reset"]
+    assert [str(state) for state in State] == ["new", "live", "stale", "reset", "busy"]
 
 
 def test_a_mixed_round_gives_exactly_what_one_event_a_round_gives() -> None:
