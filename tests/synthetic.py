@@ -189,10 +189,24 @@ def hierarchy_text(
 _TURNS = "Zrotation Xrotation Yrotation"
 
 
+def as_version_2(data: dict[str, Any]) -> dict[str, Any]:
+    """A version-3 archive's object (the shipped one's) as version 2 writes it: its first live
+    configuration and that configuration's clouds only; a version-2 object as it is."""
+    if data["version"] == 2:
+        return data
+    clips = []
+    for clip in data["clips"]:
+        first = clip["clouds"][0]
+        clips.append({**{k: v for k, v in clip.items() if k != "clouds"},
+                      "cloud_t_s": first["cloud_t_s"], "cloud": first["cloud"]})  # fmt: skip
+    return {**data, "version": 2, "live": data["live"][0], "clips": clips}
+
+
 def as_version_1(data: dict[str, Any]) -> dict[str, Any]:
-    """A version-2 archive's object as version 1 wrote it: no live configuration or clouds, and
-    the trimmed range named `trim`."""
-    old = {key: value for key, value in data.items() if key != "live"}
+    """A version-2 or 3 archive's object as version 1 wrote it: no live configuration or clouds,
+    nothing of how it was built, and the trimmed range named `trim`."""
+    data = as_version_2(data)
+    old = {key: value for key, value in data.items() if key not in ("live", "built_from")}
     old["version"] = 1
     old["clips"] = [
         {("trim" if key == "trim_range" else key): value for key, value in clip.items()

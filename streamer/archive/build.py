@@ -12,7 +12,7 @@ import csv
 import hashlib
 import os
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -22,9 +22,11 @@ from typing import Any
 
 from mocap_stream.archive.format import (
     FORMAT,
+    SEGMENT_OPTIONS,
     VERSION,
     VERSION_CONFIGS,
     ArchiveClip,
+    built_from_record,
     live_record,
     params_record,
 )
@@ -237,6 +239,7 @@ def build_archive(
     progress: Callable[[int, int, str], None] | None = None,
     segments: Sequence[dict[str, Any]] = (),
     dataset: str | None = None,
+    segment_files: Mapping[str, Sequence[str]] | None = None,
 ) -> dict[str, Any]:
     """Compute every clip's point with ``params`` and its cloud with ``live``, ``jobs`` processes
     at once (default: one per core). Returns the archive file's JSON object: version 2 for one
@@ -247,7 +250,9 @@ def build_archive(
     ``progress(done, total, source)`` is called as each clip finishes. ``segments`` are entries
     measured already (segments of takes: clips, or failures with an ``error``), put in after the
     folder's clips in their order; ``root`` may then be None, and ``dataset`` names the
-    archive's data (default: ``root``'s name).
+    archive's data (default: ``root``'s name), and ``segment_files`` the files they came from,
+    as ``archive build`` named them: ``{"segments": [...], "segments_from_marks": [...]}``, which
+    the archive records (``built_from``) for the command that rebuilds it.
     """
     folder = root or Path()  # with no folder, no clip of it
     clips = dataset_clips(root) if root is not None else []
@@ -287,6 +292,9 @@ def build_archive(
         "params": params_record(params),
         "live": [live_record(c) for c in live] if isinstance(live, tuple) else live_record(live),
         "dataset": dataset if dataset is not None else root.resolve().name if root else "",
+        "built_from": built_from_record(
+            root is not None, *((segment_files or {}).get(k, ()) for k in SEGMENT_OPTIONS)
+        ),
         "attribution": notice,
         "clips": [r for r in ordered if "error" not in r],
         "failed": [r for r in ordered if "error" in r],

@@ -8,7 +8,8 @@ build that computes the clips is :mod:`mocap_stream.archive.build`'s.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+import shlex
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from importlib.resources import files
 from pathlib import Path
@@ -140,6 +141,8 @@ CLIP_FIELDS = tuple(f.name for f in fields(ArchiveClip) if f.name != "clouds")
 _CLOUD_FIELDS = ("cloud_t_s", "cloud")
 _V1_NAMES = {"trim_range": "trim"}  # a version-1 entry's names for the fields renamed since
 _FAILED = ("source", "error")  # the fields of each `failed` entry
+# `built_from`: the segment files, as the build's command line named them, by its option
+SEGMENT_OPTIONS = {"segments": "--segments", "segments_from_marks": "--segments-from-marks"}
 OWN_ARCHIVE = "my-archive.json"  # the name the advice to build one's own archive gives
 _BUILD_OPTIONS = {  # `archive build`'s option for each recorded WindowConfig field
     "k1": "--k1", "k2": "--k2", "sigma_s": "--sigma-s", "window_s": "--window-s",
@@ -165,6 +168,35 @@ def params_record(params: FeatureParams) -> dict[str, float | bool | None]:
 def live_record(config: WindowConfig) -> dict[str, float]:
     """The archive's ``live`` object (and the viewer's ``hello`` ``config``)."""
     return {key: getattr(config, name) for name, key in LIVE_KEYS.items()}
+
+
+def built_from_record(
+    folder: bool, segments: Sequence[str] = (), segments_from_marks: Sequence[str] = ()
+) -> dict[str, Any]:
+    """The archive's ``built_from`` object: whether a folder of clips went in, and the files of
+    ``--segments`` and ``--segments-from-marks`` as the command line named them."""
+    return {
+        "folder": folder, "segments": list(segments),
+        "segments_from_marks": list(segments_from_marks),
+    }  # fmt: skip
+
+
+def _check_built_from(path: Path, written: object) -> None:
+    """ArchiveError unless ``written`` is a ``built_from`` object."""
+    keys = ["folder", *SEGMENT_OPTIONS]
+    if not (
+        isinstance(written, dict)
+        and sorted(written) == sorted(keys)
+        and isinstance(written["folder"], bool)
+        and all(
+            isinstance(written[k], list) and all(isinstance(f, str) for f in written[k])
+            for k in SEGMENT_OPTIONS
+        )
+    ):
+        raise ArchiveError(
+            f"{path}: field 'built_from' must be an object of 'folder' (true or false), "
+            f"'segments' and 'segments_from_marks' (lists of strings), got {_shown(written)}"
+        )
 
 
 T = TypeVar("T")
@@ -265,6 +297,23 @@ class Archive:
         )
         return replace(self, live=config, clips=clips)
 
+    def config_for(self, **changes: float) -> WindowConfig:
+        """The live configuration with ``changes`` (WindowConfig fields, such as ``window_s``)
+        replaced: of the archive's configurations, the first whose fields equal the given ones
+        (so ``height_s``, which no live command gives, is that configuration's own), else
+        :attr:`live` (the default configuration for a version-1 archive) with them replaced.
+
+        Raises
+        ------
+        ValueError
+            For a configuration that breaks a rule of WindowConfig.
+        """
+        for config in self.configs:
+            changed = replace(config, **changes)
+            if changed == config:  # max_gap_s, which changes no point, is the changes' own
+                return changed
+        return replace(self.live or WindowConfig(), **changes)
+
     def categories_without_cloud(self) -> list[str]:
         """Categories none of whose clips has a point in :attr:`live`'s clouds, sorted: live
         points are never placed in them."""
@@ -357,13 +406,37 @@ class Archive:
         if self.params.resample_hz is not None:
             options.append(f"--resample-hz {self.params.resample_hz!r}")
         notice = " --notice NOTICE.txt" if self.data["attribution"] else ""
+        inputs, said = self._build_inputs()
+        if notice:
+            said.append("NOTICE.txt: their attribution")
         return (
-            f"mocap-stream archive build DIR --out {out}{' --force' if force else ''}{notice} "
-            f"{' '.join(options)}".rstrip()
-            + f" (DIR: the folder of the {self.data['dataset']!r} clips"
-            + (", NOTICE.txt: their attribution" if notice else "")
-            + ")"
+            f"mocap-stream archive build {inputs} --out {out}{' --force' if force else ''}"
+            f"{notice} {' '.join(options)}".rstrip()
+            + (f" ({', '.join(said)})" if said else "")
         )
+
+    def _build_inputs(self) -> tuple[str, list[str]]:
+        """The inputs of the build that made this archive, as ``archive build`` arguments, and
+        what their placeholders stand for. An archive from before ``built_from`` was recorded
+        came from a folder, unless its entries are segments."""
+        built = self.data.get("built_from")
+        if built is None and any("segment" in clip for clip in self.data["clips"]):
+            return "SEGMENTS", [
+                "SEGMENTS: the --segments FILE.tsv and --segments-from-marks REC.mrec it was "
+                "built from, which this archive does not record"
+            ]
+        if built is None:
+            built = built_from_record(True)
+        inputs = ["DIR"] if built["folder"] else []
+        inputs += [
+            f"{option} {shlex.quote(name)}"
+            for key, option in SEGMENT_OPTIONS.items()
+            for name in built[key]
+        ]
+        said = [f"DIR: the folder of the {self.data['dataset']!r} clips"] if built["folder"] else []
+        if len(inputs) > built["folder"]:
+            said.append("the segment files' paths as given to its build")
+        return " ".join(inputs), said
 
 
 def describe_config(config: WindowConfig) -> str:
@@ -466,6 +539,8 @@ def load_archive(path: str | Path | None = None) -> Archive:
     for field in ("dataset", "attribution"):
         if not isinstance(data.get(field), str):
             raise ArchiveError(f"{path}: field {field!r} must be a string")
+    if "built_from" in data:  # archives before it was recorded lack it
+        _check_built_from(path, data["built_from"])
     failed = data.get("failed")
     if not isinstance(failed, list):
         raise ArchiveError(f"{path}: field 'failed' must be a list")

@@ -130,6 +130,10 @@ def _build(args: argparse.Namespace) -> int:
         progress=_progress_bar,
         segments=segments,
         dataset=None if args.folder else inputs[0].stem,
+        segment_files={
+            "segments": [str(p) for p in args.segments],
+            "segments_from_marks": [str(p) for p in args.segments_from_marks],
+        },
     )
     for failure in archive["failed"]:
         print(f"mocap-stream: skipped: {failure['error']}", file=sys.stderr)

@@ -151,39 +151,60 @@ def live_options(parser: argparse.ArgumentParser) -> None:
         "(k1, k2 and sigma-s as above; --resample-hz resamples the whole clips only)",
     )
     group.add_argument(
-        "--window-s", type=_window_lengths, default=(defaults.window_s,), metavar="S[,S...]",
+        "--window-s", type=_window_lengths, default=(defaults.window_s,),
+        metavar="S[,S...]",
         help=f"window length, seconds (default {defaults.window_s:g}); several, comma-separated "
-        "(3,4,6; each above --height-s), store a cloud per length, the first the live "
+        "(3,4,6; each above its --height-s), store a cloud per length, the first the live "
         "commands' default",
     )  # fmt: skip
     for option, name, unit, help_ in (
         ("--hop-s", "hop_s", "seconds", "seconds between two windows' ends"),
         ("--live-fs-hz", "grid_hz", "Hz", "the windows' common grid rate, Hz"),
-        ("--height-s", "height_s", "seconds", "seconds the body height is measured over, < window"),
     ):
         value = getattr(defaults, name)
         group.add_argument(
             option, type=positive_number(unit), default=value, help=f"{help_} (default {value:g})"
         )
+    group.add_argument(
+        "--height-s", type=_lengths, default=(defaults.height_s,),
+        metavar="S[,S...]",
+        help="seconds the body height is measured over, below the window (default "
+        f"{defaults.height_s:g}); one for every --window-s length, or one per length in its "
+        "order (--window-s 3,2 --height-s 2,1.5)",
+    )  # fmt: skip
+
+
+def _lengths(text: str) -> tuple[float, ...]:
+    """One length, or several comma-separated, each a number of seconds > 0."""
+    return tuple(positive_number("seconds")(part) for part in text.split(","))
 
 
 def _window_lengths(text: str) -> tuple[float, ...]:
-    """``--window-s``: one length, or several comma-separated, each a number of seconds > 0."""
-    lengths = tuple(positive_number("seconds")(part) for part in text.split(","))
+    """``--window-s``: :func:`_lengths`, each once."""
+    lengths = _lengths(text)
     if len(set(lengths)) != len(lengths):
         raise argparse.ArgumentTypeError(f"{text!r}: a window length is given twice")
     return lengths
 
 
 def live_config(args: argparse.Namespace) -> WindowConfig | tuple[WindowConfig, ...]:
-    """The window configuration of ``live_options``, or one per ``--window-s`` length;
-    UsageError for values that do not fit together (a window of fewer than 4 samples, a height
-    measured over a whole window or more)."""
+    """The window configuration of ``live_options``, or one per ``--window-s`` length (each
+    with its own ``--height-s``, or all with the one given); UsageError for values that do not
+    fit together (a window of fewer than 4 samples, a height measured over a whole window or
+    more, a count of heights that is neither one nor the windows')."""
+    heights = args.height_s
+    if len(heights) not in (1, len(args.window_s)):
+        raise UsageError(
+            f"--height-s gives {len(heights)} heights for {len(args.window_s)} --window-s "
+            "lengths: give one for them all, or one per length in their order"
+        )
+    if len(heights) == 1:
+        heights *= len(args.window_s)
     configs = []
-    for window_s in args.window_s:
-        if args.height_s >= window_s:
+    for window_s, height_s in zip(args.window_s, heights, strict=True):
+        if height_s >= window_s:
             raise UsageError(
-                f"--height-s {args.height_s:g} must be below --window-s {window_s:g}: a "
+                f"--height-s {height_s:g} must be below --window-s {window_s:g}: a "
                 "stream's first window is scored only once its height is measured"
             )
         try:
@@ -195,7 +216,7 @@ def live_config(args: argparse.Namespace) -> WindowConfig | tuple[WindowConfig, 
                     sigma_s=args.sigma_s,
                     k1=args.k1,
                     k2=args.k2,
-                    height_s=args.height_s,
+                    height_s=height_s,
                 )  # fmt: skip
             )
         except ValueError as exc:

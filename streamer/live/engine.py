@@ -17,7 +17,6 @@ the same moment; auxiliary sources (the keyboard, a control port) do not keep a 
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -74,7 +73,8 @@ def archive_reference(
 ) -> Reference:
     """The archive's clouds under the live configuration it records, with any of ``window_s``
     (seconds), ``hop_s`` (seconds), ``grid_hz`` (Hz) and ``max_gap_s`` (seconds; it changes no
-    point, so any serves) that is given replaced.
+    point, so any serves) that is given replaced (:meth:`Archive.config_for`: of a version-3
+    archive, its configuration with those values, its own ``height_s`` included).
 
     Raises
     ------
@@ -92,7 +92,7 @@ def archive_reference(
         )
         if value is not None
     }
-    config = dataclasses.replace(archive.live or WindowConfig(), **changes)
+    config = archive.config_for(**changes)
     points, labels = archive.live_reference(config)
     return Reference(points, labels, config)
 

@@ -24,7 +24,7 @@ from mocap_stream.method.features import FeatureParams
 from mocap_stream.method.windows import WindowConfig
 
 from conftest import require_shared
-from synthetic import as_version_1, bvh_text, make_dataset
+from synthetic import as_version_1, as_version_2, bvh_text, make_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -134,7 +134,7 @@ def test_dataset_errors(tmp_path: Path) -> None:
     (lambda a: a.update(failed=[{"source": "a.bvh"}]), r"failed\[0\] must be an object"),
 ])  # fmt: skip
 def test_load_names_the_bad_field(tmp_path: Path, edit: Any, match: str) -> None:
-    data = json.loads(default_archive_path().read_text())
+    data = as_version_2(json.loads(default_archive_path().read_text()))
     edit(data)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
@@ -146,10 +146,11 @@ def test_max_gap_s_is_not_recorded_and_any_matches_the_clouds() -> None:
     archive = load_archive(default_archive_path())
     assert archive.live is not None and archive.live.max_gap_s == WindowConfig().max_gap_s
     patient = dataclasses.replace(archive.live, max_gap_s=1.5)
-    assert live_record(patient) == archive.data["live"]  # the file's object, without max_gap_s
+    assert live_record(patient) == archive.data["live"][0]  # the file's, without max_gap_s
     points, _ = archive.live_reference(patient)
     assert points.tolist() == archive.live_reference(archive.live)[0].tolist()
-    with pytest.raises(ArchiveError, match="fs_hz=30.0"):  # the grid rate does count
+    with pytest.raises(ArchiveError, match="none of them window_s=3 hop_s=0.5 fs_hz=30 "):
+        # the grid rate does count
         archive.live_reference(dataclasses.replace(patient, grid_hz=30.0))
 
 
@@ -178,21 +179,47 @@ def _same(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
 
 
+# The shipped archive's live configurations, as the README's command builds them (`--window-s
+# 3,2,4,6 --height-s 2,1.5,2,2`): the default 3 s first, the live commands' without --window-s.
+SHIPPED_CONFIGS = (
+    WindowConfig(),
+    WindowConfig(window_s=2.0, height_s=1.5),
+    WindowConfig(window_s=4.0),
+    WindowConfig(window_s=6.0),
+)
+
+
+def test_shipped_archive_has_four_windows_the_default_first() -> None:
+    shipped = load_archive(default_archive_path())
+    assert shipped.version == 3 and shipped.configs == SHIPPED_CONFIGS
+    assert shipped.live == WindowConfig() and shipped.params == FeatureParams()
+    assert all(c.height_s < c.window_s for c in shipped.configs)
+    assert shipped.data["built_from"] == {"folder": True, "segments": [],
+                                          "segments_from_marks": []}  # fmt: skip
+    for window_s, height_s in ((3.0, 2.0), (2.0, 1.5), (4.0, 2.0), (6.0, 2.0)):
+        config = shipped.config_for(window_s=window_s, max_gap_s=1.0)
+        assert (config.window_s, config.height_s, config.max_gap_s) == (window_s, height_s, 1.0)
+        assert config in shipped.configs
+    assert shipped.config_for() == WindowConfig()  # nothing given: the first
+    assert shipped.config_for(window_s=5.0) == WindowConfig(window_s=5.0)  # none: refused later
+
+
 @pytest.mark.slow
 def test_shipped_archive_rebuilds_from_the_shared_clips() -> None:
     shared_mocap = require_shared()
     shipped = load_archive(default_archive_path())
     # The build names the dataset after its folder; a copy of shared/ may sit anywhere.
-    assert shipped.params == FeatureParams() and shipped.live == WindowConfig()  # the README's
+    assert shipped.params == FeatureParams() and shipped.configs == SHIPPED_CONFIGS
     rebuilt = build_archive(
         shared_mocap,
         shipped.params,
-        live=WindowConfig(),
+        live=SHIPPED_CONFIGS,
         notice=(REPO / "docs" / "reference-notice.txt").read_text(encoding="utf-8"),
     )
     rebuilt["dataset"] = shipped.data["dataset"]
     assert len(rebuilt["clips"]) == 146 and rebuilt["failed"] == []
-    assert sum(len(clip["cloud"]) for clip in rebuilt["clips"]) > 1000  # the clouds are compared
+    n_points = [sum(len(c["clouds"][k]["cloud"]) for c in rebuilt["clips"]) for k in range(4)]
+    assert n_points == [1078, 1341, 871, 575]  # every configuration's clouds are compared
     assert _same(rebuilt, shipped.data)
 
 
@@ -399,7 +426,7 @@ def test_load_names_the_bad_field_of_a_version_1_archive(
 
 
 def test_an_archive_without_any_cloud_point_is_no_live_reference(tmp_path: Path) -> None:
-    data = json.loads(default_archive_path().read_text())
+    data = as_version_2(json.loads(default_archive_path().read_text()))
     for clip in data["clips"]:
         clip["cloud"], clip["cloud_t_s"] = [], []
     path = tmp_path / "none.json"

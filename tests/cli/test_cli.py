@@ -21,7 +21,7 @@ from mocap_stream.method.windows import WindowConfig
 from sklearn.neighbors import NearestNeighbors
 
 from conftest import TIMEOUT_S
-from synthetic import as_version_1, bvh_text, make_dataset
+from synthetic import as_version_1, as_version_2, bvh_text, make_dataset
 
 
 @pytest.fixture
@@ -187,7 +187,8 @@ def test_eval_and_classify_read_a_version_1_archive(
     assert main(["archive", "eval", "--json"]) == 0
     new = json.loads(capsys.readouterr().out)
     assert old["live"] is None and new["live"]["n_windows"] > 0
-    del old["live"], new["live"], old["archive"], new["archive"]
+    assert "configs" not in old and len(new["configs"]) == 4  # the shipped: four window lengths
+    del old["live"], new["live"], new["configs"], old["archive"], new["archive"]
     assert old == new  # the whole-clip figures
     assert main(["archive", "eval", str(path)]) == 0
     assert "live clouds: none (a version-1 archive; rebuild to add them)" in capsys.readouterr().out
@@ -552,7 +553,7 @@ def test_try_clip_reports_failures_and_lets_interrupts_pass() -> None:
 def test_eval_says_why_clouds_of_one_category_have_no_scores(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    data = json.loads(default_archive_path().read_text())
+    data = as_version_2(json.loads(default_archive_path().read_text()))
     for clip in data["clips"]:
         if clip["category"] != "salsa":
             clip["cloud"], clip["cloud_t_s"] = [], []
