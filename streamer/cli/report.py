@@ -1,6 +1,7 @@
 """``mocap-stream report``: recordings replayed through the live engine (as ``watch --json
 --source recording:FILE?speed=max`` replays them, so the numbers are watch's), then written as
-one self-contained HTML page (:mod:`mocap_stream.recording.report`).
+one self-contained HTML page (:mod:`mocap_stream.recording.report`) or one PNG image of the same
+report (:mod:`mocap_stream.recording.report_plot`, the ``plot`` extra).
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from mocap_stream.method.windows import MAX_GAP_S
 
 def add_report_command(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     report = commands.add_parser(
-        "report", help="one HTML page of takes: points over time, marks, segments, separability"
+        "report",
+        help="one HTML page (or PNG image) of takes: points over time, marks, segments, "
+        "separability",
     )
     report.add_argument("files", nargs="+", type=Path, metavar="REC.mrec", help="recordings")
     report.add_argument(
@@ -33,7 +36,10 @@ def add_report_command(commands: argparse._SubParsersAction[argparse.ArgumentPar
         "--max-gap-s", type=float, default=MAX_GAP_S,
         help=f"a longer silence is a gap, seconds (default {MAX_GAP_S:g})",
     )  # fmt: skip
-    report.add_argument("--out", type=Path, required=True, metavar="FILE.html")
+    report.add_argument(
+        "--out", type=Path, required=True, metavar="FILE.html|FILE.png",
+        help="the report: an HTML page, or a PNG image (the 'plot' extra: matplotlib)",
+    )  # fmt: skip
 
 
 class _Collect(Sink):
@@ -61,11 +67,18 @@ def run_report(args: argparse.Namespace) -> int:
     from mocap_stream.adapters import open_source
     from mocap_stream.live.engine import Engine
     from mocap_stream.recording.export import read_contents, summary
-    from mocap_stream.recording.report import StreamTake, report_html
+    from mocap_stream.recording.report import StreamTake, report_html, report_model
 
-    if args.out.suffix != ".html":
-        print(f"mocap-stream: error: --out {args.out}: the name must end in .html", file=sys.stderr)
+    if args.out.suffix not in (".html", ".png"):
+        print(
+            f"mocap-stream: error: --out {args.out}: the name must end in .html or .png",
+            file=sys.stderr,
+        )
         return 2
+    if args.out.suffix == ".png":
+        from mocap_stream.archive.comparison_plot import pyplot
+
+        pyplot()  # the extra is there, before the takes are replayed
     archive_path = args.archive or default_archive_path()
     archive = load_archive(archive_path)
     reference = engine_reference(archive, args)
@@ -102,11 +115,16 @@ def run_report(args: argparse.Namespace) -> int:
             f"categories with no cloud point under {reference.config.window_s:g} s windows "
             f"(never nearest): {', '.join(without)}"
         )
-    page = report_html(
+    report = report_model(
         takes, categories, window_s=reference.config.window_s, hop_s=reference.config.hop_s,
         archive=str(archive_path), notes=notes,
     )  # fmt: skip
-    args.out.write_text(page, encoding="utf-8")
+    if args.out.suffix == ".png":
+        from mocap_stream.recording.report_plot import report_png
+
+        report_png(report, args.out)
+    else:
+        args.out.write_text(report_html(report), encoding="utf-8")
     n_points = sum(t.t_s.size for t in takes)
     print(f"{args.out}: {len(takes)} performers' takes, {n_points} points")
     return 0 if n_points else 1

@@ -166,17 +166,28 @@ def separability(takes: Sequence[StreamTake], window_s: float) -> Separability:
     return Separability(tuple(map(str, names)), n_windows, db_index, accuracy, overall)
 
 
+def shown(value: float, digits: int = 3) -> str:
+    """A number as the report writes it (both renderers): ``digits`` decimals, ``–`` for none."""
+    return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
 def _number(value: float, digits: int = 3) -> str:
-    shown = "–" if not math.isfinite(value) else f"{value:.{digits}f}"
-    return f'<td class="n" data-value="{value!r}">{shown}</td>'
+    return f'<td class="n" data-value="{value!r}">{shown(value, digits)}</td>'
 
 
 def _text(value: object) -> str:
     return html.escape(str(value))
 
 
-def _seconds(t_s: float) -> str:
+def seconds(t_s: float) -> str:
+    """A segment's bound as the report writes it: ``start`` and ``end`` for the open ones."""
     return f"{t_s:.2f}" if math.isfinite(t_s) else ("start" if t_s < 0 else "end")
+
+
+def gap_runs(take: StreamTake) -> list[np.ndarray]:
+    """The indices of the take's points, (n_run,) each, split at its gaps: a line breaks there."""
+    cuts = np.searchsorted(take.t_s, [end for _, end in take.gaps])
+    return np.split(np.arange(take.t_s.size), cuts)
 
 
 @dataclass(frozen=True)
@@ -241,9 +252,8 @@ def _line_chart(take: StreamTake, values: np.ndarray, axes: _Axes, title: str, c
 
 def _lines(take: StreamTake, values: np.ndarray, axes: _Axes, css: str) -> list[str]:
     """``values`` (n_points,) over time; a gap breaks the line: a polyline per run between gaps."""
-    cuts = np.searchsorted(take.t_s, [end for _, end in take.gaps])
     parts = []
-    for run in np.split(np.arange(take.t_s.size), cuts):
+    for run in gap_runs(take):
         if run.size:
             xy = " ".join(f"{axes.x(take.t_s[i]):.1f},{axes.y(values[i]):.1f}" for i in run)
             parts.append(f'<polyline points="{xy}" class="{css}"/>')
@@ -308,7 +318,62 @@ figure { display: inline-block; margin: 0 16px 0 0; } .side { display: flex; fle
 """
 
 
-def report_html(
+@dataclass(frozen=True)
+class Report:
+    """Everything the report shows, computed once by :func:`report_model`; :func:`report_html`
+    and :func:`mocap_stream.recording.report_plot.report_png` only draw it.
+
+    Attributes
+    ----------
+    takes : tuple of StreamTake
+    categories : tuple of str
+        The archive's, in its order.
+    window_s, hop_s : float
+        The live configuration's window length and hop, seconds.
+    archive : str
+        The archive's path, as shown.
+    notes : tuple of str
+        Lines said at the top (a damaged recording, a category without cloud points).
+    segments : tuple of tuple of SegmentStats
+        Each take's segments (:func:`segment_stats`), in the order of ``takes``.
+    separability : Separability
+        Of every take's segments together.
+    colours : dict of str to str
+        Each category's colour, then each segment label no category has (``#RRGGBB``).
+    q_I_range, q_C_range, distance_range : (float, float)
+        The axes every take shares: low and high.
+    """
+
+    takes: tuple[StreamTake, ...]
+    categories: tuple[str, ...]
+    window_s: float
+    hop_s: float
+    archive: str
+    notes: tuple[str, ...]
+    segments: tuple[tuple[SegmentStats, ...], ...]
+    separability: Separability
+    colours: dict[str, str]
+    q_I_range: tuple[float, float]  # noqa: N815 (the paper's symbols)
+    q_C_range: tuple[float, float]  # noqa: N815
+    distance_range: tuple[float, float]
+
+    @property
+    def stats(self) -> list[SegmentStats]:
+        """Every take's segments, take by take."""
+        return [s for segments in self.segments for s in segments]
+
+    @property
+    def labels(self) -> list[str]:
+        """The segment labels, in order of first appearance."""
+        return list(dict.fromkeys(s.label for s in self.stats))
+
+    @property
+    def take_names(self) -> list[str]:
+        """The recordings' names, each once, in order."""
+        return list(dict.fromkeys(t.take for t in self.takes))
+
+
+def report_model(
     takes: Sequence[StreamTake],
     categories: Sequence[str],
     *,
@@ -316,22 +381,34 @@ def report_html(
     hop_s: float,
     archive: str,
     notes: Sequence[str] = (),
-) -> str:
-    """The whole page. ``categories``: the archive's, in its order (their colours); ``notes``:
-    lines said at the top (a damaged recording, a category without cloud points)."""
+) -> Report:
+    """The report's numbers and colours. ``categories``: the archive's, in its order (their
+    colours); ``notes``: lines said at the top."""
+    segments = tuple(tuple(segment_stats(take, hop_s)) for take in takes)
     colours = {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(categories)}
-    stats = [s for take in takes for s in segment_stats(take, hop_s)]
-    labels = list(dict.fromkeys(s.label for s in stats))
+    labels = dict.fromkeys(s.label for stats in segments for s in stats)
     others = [label for label in labels if label not in colours]  # labels no category has
-    label_colours = {**colours, **{o: PALETTE[(len(colours) + i) % len(PALETTE)]
-                                   for i, o in enumerate(others)}}  # fmt: skip
-    q_i, q_c = _range([t.q[:, 0] for t in takes]), _range([t.q[:, 1] for t in takes])
-    distance = _range([t.distance for t in takes])
+    colours |= {o: PALETTE[(len(categories) + i) % len(PALETTE)] for i, o in enumerate(others)}
+    return Report(
+        tuple(takes), tuple(categories), window_s, hop_s, archive, tuple(notes), segments,
+        separability(takes, window_s), colours,
+        _range([t.q[:, 0] for t in takes]), _range([t.q[:, 1] for t in takes]),
+        _range([t.distance for t in takes]),
+    )  # fmt: skip
+
+
+def report_html(report: Report) -> str:
+    """The whole page."""
+    takes, categories, hop_s = report.takes, report.categories, report.hop_s
+    colours = {c: report.colours[c] for c in categories}
+    label_colours, labels = report.colours, report.labels
+    q_i, q_c, distance = report.q_I_range, report.q_C_range, report.distance_range
+    window_s, archive, notes = report.window_s, report.archive, report.notes
     out = [
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
         "<title>mocap-stream rehearsal report</title>", f"<style>{STYLE}</style></head><body>",
         "<h1>Rehearsal report</h1>",
-        f"<p>Takes: {_text(', '.join(dict.fromkeys(t.take for t in takes)))}. Archive: "
+        f"<p>Takes: {_text(', '.join(report.take_names))}. Archive: "
         f"{_text(archive)}; windows of {window_s:g} s every {hop_s:g} s. Times are each "
         "performer's own clock, seconds.</p>",
         *(f'<p class="note">{_text(note)}</p>' for note in notes),
@@ -348,24 +425,24 @@ def report_html(
             _line_chart(take, take.q[:, 0], _Axes(*axes_t, *q_i), "q_I (intensity)", "qi"),
             _line_chart(take, take.q[:, 1], _Axes(*axes_t, *q_c), "q_C (complexity)", "qc"),
             _band_chart(take, colours, _Axes(*axes_t, *distance), hop_s),
-            _segment_table(segment_stats(take, hop_s), categories),
+            _segment_table(report.segments[k], categories),
             "</section>",
         ]
-    out += _separability_section(separability(takes, window_s))
+    out += _separability_section(report.separability)
     out += ['<section id="takes"><h2>Takes side by side</h2>',
             "<p>Each take's points in the (q_I, q_C) plane, on the same axes, coloured by the "
             "segment they fall in: ",
             *(f'<span class="swatch" style="background:{label_colours[label]}"></span>'
               f"{_text(label)}" for label in labels),
             '</p><div class="side">']  # fmt: skip
-    for name in dict.fromkeys(t.take for t in takes):
+    for name in report.take_names:
         same = [t for t in takes if t.take == name]
         out.append(_scatter(name, same, label_colours, q_i, q_c))
-    out += ["</div>", _takes_table(stats), "</section></body></html>"]
+    out += ["</div>", _takes_table(report.stats), "</section></body></html>"]
     return "\n".join(out) + "\n"
 
 
-def _segment_table(stats: list[SegmentStats], categories: Sequence[str]) -> str:
+def _segment_table(stats: Sequence[SegmentStats], categories: Sequence[str]) -> str:
     head = "".join(f"<th>{_text(c)} (s)</th>" for c in categories)
     rows = [
         f'<table class="segments"><tr><th>segment</th><th>from (s)</th><th>to (s)</th>'
@@ -375,7 +452,7 @@ def _segment_table(stats: list[SegmentStats], categories: Sequence[str]) -> str:
         nearest = "".join(_number(s.nearest_s.get(c, 0.0), 1) for c in categories)
         rows.append(
             f'<tr data-label="{_text(s.label)}"><td>{_text(s.label)}</td>'
-            f"<td>{_seconds(s.start_s)}</td><td>{_seconds(s.end_s)}</td>"
+            f"<td>{seconds(s.start_s)}</td><td>{seconds(s.end_s)}</td>"
             f'<td class="n" data-value="{s.n_points}">{s.n_points}</td>'
             f"{_number(s.q_I_median)}{_number(s.q_C_median)}{nearest}</tr>"
         )

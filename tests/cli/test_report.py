@@ -8,6 +8,8 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import subprocess
+import sys
 from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
@@ -185,3 +187,91 @@ def test_the_report_renders_whole_in_chromium_from_disk(
     assert found["lines"] >= 2 * 3  # q_I, q_C and distance of each take
     assert found["marks"] == 2 * 3 * CATEGORIES
     assert found["height"] > 900
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """A PNG file's width and height, pixels, from its signature and IHDR chunk."""
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR", "not a PNG file"
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+def test_the_png_report_draws_the_html_reports_numbers(
+    takes: tuple[Path, list[Path]], tmp_path: Path
+) -> None:
+    pytest.importorskip("matplotlib")
+    from matplotlib.table import Table
+    from matplotlib.text import Text
+    from mocap_stream.recording.report import StreamTake, report_html, report_model
+    from mocap_stream.recording.report_plot import report_figure, segment_rows, separability_rows
+
+    archive, recordings = takes
+    out, page_path = tmp_path / "report.png", tmp_path / "report.html"
+    for path in (out, page_path):
+        made = run("report", *map(str, recordings), "--archive", str(archive), "--out", str(path))
+        assert made.returncode == 0, made.stderr
+    width, height = png_size(out)
+    assert 800 <= width <= 2000 and 1000 <= height <= 8000  # 12 in wide; two takes' charts
+    # one model: built from watch's points, its numbers are the page's and the figure's
+    made_takes = []
+    for k, recording in enumerate(recordings):
+        points, marks = watch_take(archive, recording)
+        stream = f"take{k + 1}"
+        made_takes.append(StreamTake(
+            recording.name, stream, np.array([p["t_s"] for p in points]),
+            np.array([[p["q_I"], p["q_C"]] for p in points]),
+            np.array([p["nearest_category"] for p in points]),
+            np.array([p["distance"] for p in points]),
+            tuple(sorted((m["times_s"].get(stream, -math.inf), m["label"]) for m in marks)),
+            (), (points[0]["t_s"] - WINDOW_S, points[-1]["t_s"]),
+        ))  # fmt: skip
+    model = report_model(made_takes, CATEGORIES, window_s=WINDOW_S, hop_s=HOP_S,
+                         archive=str(archive))  # fmt: skip
+    shown_page = Tables()
+    shown_page.feed(page_path.read_text())
+    for k in range(len(recordings)):
+        in_page = [(label, values) for section, table, label, values in shown_page.rows
+                   if section == f"take-{k}" and table == "segments" and label]  # fmt: skip
+        in_model = [
+            (s.label, [float(s.n_points), s.q_I_median, s.q_C_median,
+                       *(s.nearest_s.get(c, 0.0) for c in CATEGORIES)])
+            for s in model.segments[k]
+        ]  # fmt: skip
+        assert in_page == in_model
+    scores = model.separability
+    assert scores.db_index is not None
+    assert f'data-value="{scores.db_index!r}"' in page_path.read_text()
+    assert report_html(model).count("<tr") == page_path.read_text().count("<tr")
+    # the figure writes the model's numbers, as the page shows them
+    figure = report_figure(model)
+    texts = {text.get_text() for text in figure.findobj(Text)} | {
+        cell.get_text().get_text()
+        for table in figure.findobj(Table)
+        for cell in table.get_celld().values()
+    }
+    for k in range(len(recordings)):
+        header, rows = segment_rows(model, k)
+        assert set(header) | {cell for row in rows for cell in row} <= texts
+        assert [row[4] for row in rows] == [f"{s.q_I_median:.3f}" for s in model.segments[k]]
+    assert {cell for row in separability_rows(model) for cell in row} - {""} <= texts
+    assert f"{scores.db_index:.3f}" in texts
+
+
+def test_the_png_report_without_matplotlib_names_the_extra(
+    takes: tuple[Path, list[Path]], tmp_path: Path
+) -> None:
+    archive, recordings = takes
+    script = (
+        "import sys; sys.modules['matplotlib'] = None  # import matplotlib now fails\n"
+        "from mocap_stream.cli.main import main\n"
+        f"sys.exit(main(['report', {str(recordings[0])!r}, '--archive', {str(archive)!r}, "
+        "'--out', 'r.png']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True,
+        timeout=TIMEOUT_S,
+    )  # fmt: skip
+    assert done.returncode == 1
+    assert "plotting needs matplotlib, the optional extra 'plot'" in done.stderr
+    assert "in the mocap-stream folder, .venv/bin/pip install '.[plot]'" in done.stderr
+    assert not (tmp_path / "r.png").exists()

@@ -11,6 +11,7 @@ from mocap_stream.recording.report import (
     BEFORE_FIRST_MARK,
     StreamTake,
     report_html,
+    report_model,
     segment_stats,
     separability,
 )
@@ -55,7 +56,8 @@ def test_separability_leaves_out_the_windows_that_share_frames() -> None:
 
 def test_the_page_says_why_it_has_no_scores_and_breaks_lines_at_gaps() -> None:
     gapped = take("t", (), gaps=((6.0, 8.0),))
-    page = report_html([gapped], ["a", "b"], window_s=3.0, hop_s=0.5, archive="x.json")
+    page = report_html(report_model([gapped], ["a", "b"], window_s=3.0, hop_s=0.5,
+                                    archive="x.json"))  # fmt: skip
     assert "No scores: 0 segment label(s) with windows; the scores need at least 2." in page
     assert page.count('class="qi"') == 2  # the q_I line, in two runs around the gap
     assert page.count('class="gap"') == 3  # shaded on each of the three charts
