@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 from mocap_stream.archive.format import load_archive
 from mocap_stream.cli.main import main
+from mocap_stream.errors import ArchiveError
 from mocap_stream.method.bvh import read_bvh
+from mocap_stream.method.windows import WindowConfig
 from mocap_stream.recording.export import read_contents
 from mocap_stream.recording.segments import segments_from_marks
 
@@ -174,3 +176,73 @@ def test_a_recording_without_marks_or_a_missing_stream_is_said(
     out = tmp_path / "a.json"
     assert main(["archive", "build", "--segments", str(table), "--out", str(out)]) == 1
     assert f"{table}:2: no stream 'nobody' in {plain} (it has ['take'])" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["--segments", "--segments-from-marks"])
+def test_the_rebuild_advice_of_an_archive_of_segments_gives_its_own_inputs(
+    take: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    monkeypatch.chdir(tmp_path)  # the inputs named as a user in their folder names them
+    if kind == "--segments":
+        Path("segments.tsv").write_text(
+            "path\tstream\tstart_s\tend_s\tcategory\n"
+            "take.bvh\t\t0.5\t5.5\tarms\ntake.bvh\t\t5.5\t10.5\tlegs\n"
+        )
+        given = "segments.tsv"
+    else:
+        record_take(take, tmp_path / "take.mrec", MARKS)
+        given = "take.mrec"
+    assert main(["archive", "build", kind, given, "--out", "sections.json", "--jobs", "1"]) == 0
+    built = load_archive("sections.json")
+    key = kind.removeprefix("--").replace("-", "_")
+    assert built.data["built_from"] == {
+        "folder": False, "segments": [], "segments_from_marks": [], key: [given]
+    }  # fmt: skip
+    asked = WindowConfig(window_s=2.5)
+    with pytest.raises(ArchiveError) as info:
+        built.live_reference(asked)
+    command = str(info.value).split("rebuild it: ")[1]
+    assert command == (
+        f"mocap-stream archive build {kind} {given} --out sections.json --force --window-s 2.5 "
+        "(the segment files' paths as given to its build)"
+    )
+    # the command does what it says: the same segments, under the window asked for
+    assert main([*command.split(" (")[0].split()[1:], "--jobs", "1"]) == 0
+    capsys.readouterr()
+    rebuilt = load_archive("sections.json")
+    assert rebuilt.live == asked and rebuilt.data["built_from"] == built.data["built_from"]
+    assert [(c.id, c.q_I, c.q_C) for c in rebuilt.clips] == [
+        (c.id, c.q_I, c.q_C) for c in built.clips
+    ]
+    assert rebuilt.live_reference(asked)[0].size > 0
+
+
+def test_the_rebuild_advice_of_a_folder_and_segments_and_of_an_archive_that_does_not_say(
+    take: Path, tmp_path: Path
+) -> None:
+    table = tmp_path / "my segments.tsv"
+    table.write_text("path\tstream\tstart_s\tend_s\tcategory\ntake.bvh\t\t0.5\t5.5\tarms\n")
+    folder = cut_folder(tmp_path, take, {"legs": (5.5, 10.5), "chest": (10.5, 15.0)})
+    build(tmp_path, "both", str(folder), "--segments", str(table))
+    both = load_archive(tmp_path / "both.json")
+    advice = both.rebuild_advice(WindowConfig(window_s=2.5))
+    assert advice == (
+        f"rebuild it: mocap-stream archive build DIR --segments '{table}' --out "
+        f"{tmp_path / 'both.json'} --force --window-s 2.5 (DIR: the folder of the 'cut' clips, "
+        "the segment files' paths as given to its build)"
+    )
+    # an archive of segments from before `built_from` was recorded: no folder is made up
+    data = json.loads((tmp_path / "both.json").read_text())
+    del data["built_from"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(data))
+    assert load_archive(old).rebuild_advice(WindowConfig(window_s=2.5)) == (
+        f"rebuild it: mocap-stream archive build SEGMENTS --out {old} --force --window-s 2.5 "
+        "(SEGMENTS: the --segments FILE.tsv and --segments-from-marks REC.mrec it was built "
+        "from, which this archive does not record)"
+    )
+    data["built_from"] = {"folder": "yes"}
+    old.write_text(json.dumps(data))
+    with pytest.raises(ArchiveError, match="field 'built_from' must be an object of 'folder'"):
+        load_archive(old)
