@@ -2,7 +2,7 @@
 stores a cloud per window length, each equal to a build with that length alone; the file round-
 trips; the live commands take the one --window-s names and refuse others, naming those it has;
 a category that loses its cloud under a configuration is named at build, in eval and at the
-start of a live command."""
+start of a live command; each window can have a height of its own, which the live side finds."""
 
 from __future__ import annotations
 
@@ -131,3 +131,34 @@ def test_eval_scores_every_configuration_and_names_the_categories_without_cloud(
     assert [c["config"]["window_s"] for c in report["configs"]] == list(LENGTHS)
     assert report["live"] == report["configs"][0]
     assert report["configs"][1]["config"]["window_s"] == 2.5
+
+
+@pytest.mark.slow
+def test_each_window_takes_its_own_height_and_the_live_side_finds_it(tmp_path: Path) -> None:
+    root = make_separable_dataset(tmp_path / "clips", n_clips=2)
+    several, alone = tmp_path / "several.json", tmp_path / "alone.json"
+    made = run("archive", "build", str(root), "--out", str(several), "--window-s", "3,2",
+               "--height-s", "2,1.5", "--jobs", "2")  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    assert "live reference clouds (window_s=2 hop_s=0.5 fs_hz=60 height_s=1.5): " in made.stdout
+    archive = load_archive(several)
+    assert [(c.window_s, c.height_s) for c in archive.configs] == [(3.0, 2.0), (2.0, 1.5)]
+    assert main(["archive", "build", str(root), "--out", str(alone), "--window-s", "2",
+                 "--height-s", "1.5", "--jobs", "2"]) == 0  # fmt: skip
+    clip = root / "legs" / "legs1.bvh"
+    chosen = run("watch", "--json", "--archive", str(several), "--window-s", "2",
+                 "--source", f"bvh:{clip}?speed=max")  # fmt: skip
+    single = run("watch", "--json", "--archive", str(alone), "--source", f"bvh:{clip}?speed=max")
+    assert chosen.returncode == single.returncode == 0, chosen.stderr
+    assert points(chosen.stdout) == points(single.stdout) and points(chosen.stdout)
+    # one height for every window, or one per window: any other count is refused
+    wrong = run("archive", "build", str(root), "--out", str(tmp_path / "x.json"), "--window-s",
+                "3,4", "--height-s", "1,1.5,2")  # fmt: skip
+    assert wrong.returncode == 2
+    assert "--height-s gives 3 heights for 2 --window-s lengths: give one for them all" in (
+        wrong.stderr
+    )
+    low = run("archive", "build", str(root), "--out", str(tmp_path / "x.json"), "--window-s",
+              "3,2", "--height-s", "2")  # fmt: skip
+    assert low.returncode == 2 and "--height-s 2 must be below --window-s 2" in low.stderr
+    assert not (tmp_path / "x.json").exists()
