@@ -95,15 +95,19 @@ def test_an_archive_of_another_configuration_is_refused_with_the_rebuild(
 ) -> None:
     done = watch("--source", f"bvh:{clip}?speed=max", "--window-s", "5")
     assert done.returncode == 1
-    assert "its live reference clouds were made with window_s=3.0" in done.stderr
+    assert (
+        "it has live reference clouds under 4 configurations (window_s=3 hop_s=0.5 fs_hz=60 "
+        "height_s=2; window_s=2 hop_s=0.5 fs_hz=60 height_s=1.5; window_s=4 "
+    ) in done.stderr
+    assert "none of them window_s=5 hop_s=0.5 fs_hz=60 height_s=2; give --window-s" in done.stderr
     # the shipped archive is part of the installed package: build one of your own instead
     assert (
-        "so build an archive of your own (the shipped one belongs to the installed package): "
+        "or build an archive of your own (the shipped one belongs to the installed package): "
         "mocap-stream archive build DIR --out my-archive.json --notice NOTICE.txt --window-s 5.0 "
         "(DIR: the folder of the 'mocap' clips, NOTICE.txt: their attribution), then add "
         "--archive my-archive.json to this command\n"
     ) in done.stderr
-    assert str(default_archive_path()) not in done.stderr.split("so build")[1]
+    assert str(default_archive_path()) not in done.stderr.split("or build")[1]
     old = tmp_path / "v1.json"
     old.write_text(json.dumps(as_version_1(load_archive(default_archive_path()).data)))
     done = watch("--source", f"bvh:{clip}?speed=max", "--archive", str(old))

@@ -13,7 +13,7 @@ from mocap_stream.live.engine import Engine, archive_reference
 from mocap_stream.live.frames import Event, Frame, Source
 from mocap_stream.live.results import Result
 from mocap_stream.live.scorer import LiveScorer
-from mocap_stream.method.windows import stream_window_points
+from mocap_stream.method.windows import WindowConfig, stream_window_points
 
 from live_helpers import ListSink, role_clip
 
@@ -170,5 +170,7 @@ def test_a_reset_starts_the_stream_again() -> None:
 
 def test_another_window_needs_an_archive_built_with_it() -> None:
     assert LiveScorer(window_s=3.0).config == CONFIG
-    with pytest.raises(ArchiveError, match=r"window_s=3\.0.*window_s=2\.0.*archive build"):
-        LiveScorer(window_s=2.0)
+    # the shipped archive has 2 s windows too, with their own 1.5 s of height
+    assert LiveScorer(window_s=2.0).config == WindowConfig(window_s=2.0, height_s=1.5)
+    with pytest.raises(ArchiveError, match=r"none of them window_s=5 .*archive build"):
+        LiveScorer(window_s=5.0)
