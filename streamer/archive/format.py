@@ -417,24 +417,25 @@ class Archive:
 
     def _build_inputs(self) -> tuple[str, list[str]]:
         """The inputs of the build that made this archive, as ``archive build`` arguments, and
-        what their placeholders stand for. An archive from before ``built_from`` was recorded
-        came from a folder, unless its entries are segments."""
+        what their placeholders stand for. Of an archive from before ``built_from`` was
+        recorded, its entries tell: a folder's clips, segments (of files it does not name)."""
         built = self.data.get("built_from")
-        if built is None and any("segment" in clip for clip in self.data["clips"]):
-            return "SEGMENTS", [
+        clips = self.data["clips"]
+        folder = built["folder"] if built else any("segment" not in c for c in clips)
+        inputs = ["DIR"] if folder else []
+        said = [f"DIR: the folder of the {self.data['dataset']!r} clips"] if folder else []
+        if built is None and any("segment" in clip for clip in clips):
+            inputs.append("SEGMENTS")
+            said.append(
                 "SEGMENTS: the --segments FILE.tsv and --segments-from-marks REC.mrec it was "
                 "built from, which this archive does not record"
+            )
+        elif built is not None and (built["segments"] or built["segments_from_marks"]):
+            inputs += [
+                f"{option} {shlex.quote(name)}"
+                for key, option in SEGMENT_OPTIONS.items()
+                for name in built[key]
             ]
-        if built is None:
-            built = built_from_record(True)
-        inputs = ["DIR"] if built["folder"] else []
-        inputs += [
-            f"{option} {shlex.quote(name)}"
-            for key, option in SEGMENT_OPTIONS.items()
-            for name in built[key]
-        ]
-        said = [f"DIR: the folder of the {self.data['dataset']!r} clips"] if built["folder"] else []
-        if len(inputs) > built["folder"]:
             said.append("the segment files' paths as given to its build")
         return " ".join(inputs), said
 

@@ -238,9 +238,16 @@ def test_the_rebuild_advice_of_a_folder_and_segments_and_of_an_archive_that_does
     old = tmp_path / "old.json"
     old.write_text(json.dumps(data))
     assert load_archive(old).rebuild_advice(WindowConfig(window_s=2.5)) == (
+        f"rebuild it: mocap-stream archive build DIR SEGMENTS --out {old} --force --window-s 2.5 "
+        "(DIR: the folder of the 'cut' clips, SEGMENTS: the --segments FILE.tsv and "
+        "--segments-from-marks REC.mrec it was built from, which this archive does not record)"
+    )
+    data["clips"] = [c for c in data["clips"] if "segment" in c]  # segments only
+    old.write_text(json.dumps(data))
+    advice = load_archive(old).rebuild_advice(WindowConfig(window_s=2.5))
+    assert advice.startswith(
         f"rebuild it: mocap-stream archive build SEGMENTS --out {old} --force --window-s 2.5 "
-        "(SEGMENTS: the --segments FILE.tsv and --segments-from-marks REC.mrec it was built "
-        "from, which this archive does not record)"
+        "(SEGMENTS: "
     )
     data["built_from"] = {"folder": "yes"}
     old.write_text(json.dumps(data))
