@@ -394,13 +394,24 @@ class Archive:
         """The ``mocap-stream archive build`` line that makes this archive again, into ``out``
         (``--force``: over an existing file), with clouds under ``config`` (the whole-clip
         parameters kept, except k1, k2, sigma_s, which build shares between the two); DIR and
-        NOTICE.txt stand for the dataset folder and the notice file."""
+        NOTICE.txt stand for the dataset folder and the notice file. An archive of several
+        window lengths that ``config`` differs from in ``window_s`` and ``height_s`` only keeps
+        them, ``config`` after them, so that the rebuild loses none."""
         defaults = WindowConfig()
-        options = [
-            f"{option} {getattr(config, name)!r}"
-            for name, option in _BUILD_OPTIONS.items()
-            if getattr(config, name) != getattr(defaults, name)
-        ]
+        configs = [config]
+        if len(self.configs) > 1 and all(
+            replace(c, window_s=config.window_s, height_s=config.height_s) == config
+            and c.window_s != config.window_s
+            for c in self.configs
+        ):
+            configs = [*self.configs, config]
+        options = []
+        for name, option in _BUILD_OPTIONS.items():
+            values = list(dict.fromkeys(getattr(c, name) for c in configs))
+            if name == "window_s" or (name == "height_s" and len(values) > 1):
+                values = [getattr(c, name) for c in configs]  # one per window, in order
+            if values != [getattr(defaults, name)]:
+                options.append(f"{option} {','.join(map(repr, values))}")
         if not self.params.trim:
             options.append("--no-trim")
         if self.params.resample_hz is not None:

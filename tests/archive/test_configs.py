@@ -114,6 +114,15 @@ def test_live_commands_take_the_configuration_window_s_names(
     assert (
         "none of them window_s=5 hop_s=0.5 fs_hz=60 height_s=2; give --window-s" in refused.stderr
     )
+    # the rebuild keeps every window the archive has, the one asked for after them
+    command = refused.stderr.split("rebuild it: ")[1].split(" (DIR")[0]
+    assert command == (
+        f"mocap-stream archive build DIR --out {several} --force --window-s 3.0,2.5,4.0,4.5,5.0"
+    )
+    rebuilt = tmp_path / "rebuilt.json"
+    argv = command.replace("DIR", str(root)).replace(str(several), str(rebuilt)).split()[1:]
+    assert main([*argv, "--jobs", "2"]) == 0
+    assert [c.window_s for c in load_archive(rebuilt).configs] == [*LENGTHS, 5.0]
 
 
 def test_eval_scores_every_configuration_and_names_the_categories_without_cloud(

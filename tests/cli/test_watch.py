@@ -103,8 +103,9 @@ def test_an_archive_of_another_configuration_is_refused_with_the_rebuild(
     # the shipped archive is part of the installed package: build one of your own instead
     assert (
         "or build an archive of your own (the shipped one belongs to the installed package): "
-        "mocap-stream archive build DIR --out my-archive.json --notice NOTICE.txt --window-s 5.0 "
-        "(DIR: the folder of the 'mocap' clips, NOTICE.txt: their attribution), then add "
+        "mocap-stream archive build DIR --out my-archive.json --notice NOTICE.txt --window-s "
+        "3.0,2.0,4.0,6.0,5.0 --height-s 2.0,1.5,2.0,2.0,2.0 (DIR: the folder of the 'mocap' "
+        "clips, NOTICE.txt: their attribution), then add "
         "--archive my-archive.json to this command\n"
     ) in done.stderr
     assert str(default_archive_path()) not in done.stderr.split("or build")[1]
