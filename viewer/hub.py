@@ -11,19 +11,26 @@ latest-value slots (one per stream and message type), so it skips points instead
 page whose socket takes nothing for ``stall_s`` seconds is dropped. A page may send
 :data:`MAX_CONTROLS_PER_S` controls a second (bursts of :data:`CONTROL_BURST`) of at most 4 KiB;
 more closes that page only.
+
+A page's ``mark`` control, its label checked, goes into the engine through :class:`PageMarks`
+(refused to that page alone, with why, when the label is wrong or nothing live runs); every
+stamped mark the engine puts, from any route, goes to every page, each one, paused or not.
 """
 
 from __future__ import annotations
 
 import asyncio
+import collections
 import socket
 from dataclasses import dataclass, field
 from typing import Any
 
+from mocap_stream.live.frames import Mark
 from mocap_stream.live.results import Result, State, StreamStatus
 from mocap_stream.live.sinks import Sink
 from mocap_stream.method.windows import WindowConfig
 from mocap_stream.viewer import protocol
+from mocap_stream.viewer.marks import PageMarks
 from websockets.asyncio.server import ServerConnection
 from websockets.exceptions import ConnectionClosed
 from websockets.frames import Frame, Opcode
@@ -115,6 +122,8 @@ class ViewerHub(Sink):
         The engine's configuration; None when nothing live runs (``mocap-stream view``).
     stall_s : float
         A page whose socket accepts nothing for this long is dropped, seconds.
+    marks : PageMarks or None
+        Where the pages' marks go (a source of the engine's); None: the pages cannot mark.
     """
 
     def __init__(
@@ -123,10 +132,15 @@ class ViewerHub(Sink):
         *,
         config: WindowConfig | None = None,
         stall_s: float = STALL_S,
+        marks: PageMarks | None = None,
     ) -> None:
         self.archive = archive
         self.config = config
         self.stall_s = stall_s
+        self.marks = marks
+        self._marks: collections.deque[Mark] = collections.deque(maxlen=protocol.MAX_HELLO_MARKS)
+        self._n_marks = 0  # marks fanned out so far: each one's slot key on a page
+        self.refused_marks = 0  # page marks refused (a wrong label, nothing live)
         self._pages: set[_Page] = set()
         self._streams: dict[str, dict[str, str]] = {}
         self._latest: dict[tuple[str, str], str] = {}
@@ -225,9 +239,33 @@ class ViewerHub(Sink):
                 config=self.config,
                 archive=self.archive,
                 streams=list(self._streams.values()),
+                takes_marks=self.marks is not None,
+                marks=tuple(self._marks),
             )
             self._hello = protocol.encode(message)
         return self._hello
+
+    def mark(self, mark: Mark) -> None:
+        """Send a stamped mark (from any route) to every page, not as a latest value: each
+        mark reaches each page, paused or not; returns at once."""
+        self._marks.append(mark)
+        self._hello = None
+        self._n_marks += 1
+        text = protocol.encode(protocol.mark_message(mark))
+        for page in self._pages:
+            page.offer(("mark", str(self._n_marks)), text)
+
+    def _take_mark(self, page: _Page, control: protocol.Control) -> None:
+        """A page's mark into the engine, or to that page why not."""
+        problem = protocol.label_problem(control.label)
+        if self.marks is None:
+            problem = "this viewer runs no live engine: a mark would go nowhere"
+        elif problem is None:
+            self.marks.put(control.label, control.stream)
+            return
+        self.refused_marks += 1
+        refused = protocol.mark_refused_message(control.label, problem)
+        page.offer(("mark_refused", ""), protocol.encode(refused))
 
     async def handler(self, connection: ServerConnection) -> None:
         """Serve one page: hello, then its latest-value slots, while reading its controls."""
@@ -289,12 +327,14 @@ class ViewerHub(Sink):
         if control is None:
             page.ignored += 1
             self.ignored_messages += 1
-            return None if page.ignored <= MAX_IGNORED else "only select, pause and resume"
+            return None if page.ignored <= MAX_IGNORED else "only select, pause, resume and mark"
         if control.kind == "select":
             page.selected = control.stream
             last = self._results.get(control.stream) if control.stream else None
             if last is not None and not page.paused and self.config is not None:
                 page.offer(("spectrum", last.stream), self._spectrum(last))
+        elif control.kind == "mark":
+            self._take_mark(page, control)
         elif control.kind == "pause":
             page.paused = True
         else:

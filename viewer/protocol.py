@@ -1,8 +1,8 @@
 """The viewer's wire messages (docs/viewer-protocol.md): pure builders and the control parser.
 
 Every message is a JSON object with ``type`` and ``"v": 1``. The server sends ``hello``,
-``point``, ``stream`` and ``spectrum``; a page sends only the small controls :func:`parse_control`
-accepts. Nothing here touches a socket: dicts and text in, dicts out.
+``point``, ``stream``, ``spectrum``, ``mark`` and ``mark_refused``; a page sends only the small
+controls :func:`parse_control` accepts. Nothing here touches a socket: dicts and text in, dicts out.
 
 Shapes: speed ``(n_window - 1,)`` body heights per second; psd ``(n_bins,)`` (body heights /
 s)^2 per Hz at freqs_hz ``(n_bins,)``.
@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import json
 import math
+import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from mocap_stream.adapters.osc.marks import MAX_LABEL_CHARS
 from mocap_stream.archive.format import live_record
+from mocap_stream.live.frames import Mark, mark_dict
 from mocap_stream.live.results import Result, StreamStatus
 from mocap_stream.method.windows import WindowConfig
 
@@ -25,6 +28,7 @@ MAX_CONTROL_BYTES = 4096  # a control is a few dozen bytes; the socket refuses l
 MAX_STREAM_ID_CHARS = 200
 DISPLAY_CUTOFF_HZ = 15.0  # human movement has next to no power above; the page plots below it
 MAX_DISPLAY_POINTS = 512  # per curve of a spectrum message
+MAX_HELLO_MARKS = 200  # the newest marks a page that connects is given
 
 
 def _finite_or_none(value: Any) -> Any:
@@ -41,6 +45,8 @@ def hello_message(
     config: WindowConfig | None,
     archive: dict[str, Any],
     streams: list[dict[str, str]],
+    takes_marks: bool = False,
+    marks: list[Mark] | tuple[Mark, ...] = (),
 ) -> dict[str, Any]:
     """The first message on every connection.
 
@@ -53,6 +59,10 @@ def hello_message(
         The scene of :func:`mocap_stream.viewer.scene.archive_scene`.
     streams : list of dict
         ``{"stream", "state", "reason"}`` of each stream the server knows.
+    takes_marks : bool
+        Whether a ``mark`` control goes into a live engine (``serve``), so the page offers it.
+    marks : sequence of Mark
+        The run's marks so far, oldest first (at most :data:`MAX_HELLO_MARKS` are sent).
     """
     return {
         "type": "hello",
@@ -61,6 +71,8 @@ def hello_message(
         "max_gap_s": None if config is None else config.max_gap_s,
         "archive": archive,
         "streams": streams,
+        "takes_marks": takes_marks,
+        "marks": [mark_dict(m) for m in marks[-MAX_HELLO_MARKS:]],
     }
 
 
@@ -78,6 +90,31 @@ def stream_message(status: StreamStatus) -> dict[str, Any]:
         "state": status.state,
         "reason": status.reason,
     }
+
+
+def mark_message(mark: Mark) -> dict[str, Any]:
+    """A stamped mark, from any route, as ``watch --json`` prints it."""
+    return {"type": "mark", "v": VERSION, **mark_dict(mark)}
+
+
+def mark_refused_message(label: str, reason: str) -> dict[str, Any]:
+    """To the page whose ``mark`` was not taken: its label (shortened) and why."""
+    shown = label[:MAX_LABEL_CHARS]
+    return {"type": "mark_refused", "v": VERSION, "label": shown, "reason": reason}
+
+
+def label_problem(label: str) -> str | None:
+    """Why ``label`` cannot be a mark's, or None: 1 to :data:`MAX_LABEL_CHARS` characters
+    (after the spaces at its ends are dropped), none of them a control character (a line
+    break, a tab: a label is one line in a recording and on a terminal)."""
+    if not label:
+        return "a label cannot be empty"
+    if len(label) > MAX_LABEL_CHARS:
+        return f"a label has at most {MAX_LABEL_CHARS} characters; this one has {len(label)}"
+    bad = next((c for c in label if unicodedata.category(c).startswith("C")), None)
+    if bad is not None:
+        return f"a label is one line of text: character U+{ord(bad):04X} is not allowed"
+    return None
 
 
 def max_decimate(values: np.ndarray, n_max: int) -> np.ndarray:
@@ -159,11 +196,13 @@ def spectrum_message(
 
 @dataclass(frozen=True)
 class Control:
-    """A page's request: ``kind`` is ``"select"`` (``stream`` or None to clear), ``"pause"``
-    or ``"resume"``."""
+    """A page's request: ``kind`` is ``"select"`` (``stream`` or None to clear), ``"pause"``,
+    ``"resume"`` or ``"mark"`` (``label``, unchecked (:func:`label_problem`), of ``stream`` or
+    of every performer)."""
 
     kind: str
     stream: str | None = None
+    label: str = ""
 
 
 def parse_control(message: str | bytes) -> Control | None:
@@ -183,6 +222,13 @@ def parse_control(message: str | bytes) -> Control | None:
         stream = data.get("stream")
         if stream is None or (isinstance(stream, str) and len(stream) <= MAX_STREAM_ID_CHARS):
             return Control("select", stream)
+    if kind == "mark" and set(data) <= {"type", "v", "label", "stream"}:
+        label, stream = data.get("label"), data.get("stream")
+        named = stream is None or (
+            isinstance(stream, str) and 0 < len(stream) <= MAX_STREAM_ID_CHARS
+        )
+        if isinstance(label, str) and named:
+            return Control("mark", stream, label.strip())
     return None
 
 

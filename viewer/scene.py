@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from mocap_stream.archive.format import Archive
+from mocap_stream.archive.format import Archive, without_cloud_reason
 from mocap_stream.archive.palette import category_styles
 from mocap_stream.viewer.regions import category_regions
 
@@ -51,6 +51,10 @@ def archive_scene(archive: Archive, *, marks: tuple[Mark, ...] = ()) -> dict[str
     )
     all_cloud = np.concatenate(clouds).reshape(-1, 2)
     styles = category_styles(labels.tolist())
+    # greyed on the legend, with why: a category the live points are never placed in
+    live = archive.live if all_cloud.size else None
+    without = set() if live is None else set(archive.categories_without_cloud())
+    reason = None if live is None else f"no cloud point: {without_cloud_reason(live)}"
 
     def regions(q: np.ndarray, of: np.ndarray) -> dict[str, list[list[float]]]:
         return {c: _rounded(r) for c, r in category_regions(q, of).items()}
@@ -64,6 +68,7 @@ def archive_scene(archive: Archive, *, marks: tuple[Mark, ...] = ()) -> dict[str
                 "colour": colour,
                 "shape": shape,
                 "n_clips": int(np.count_nonzero(labels == name)),
+                "no_cloud": reason if name in without else None,
             }
             for name, (colour, shape) in styles.items()
         ],

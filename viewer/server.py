@@ -4,15 +4,19 @@ port; only this module and the hub (:mod:`.hub`, which writes to the pages) touc
 
 Every request passes the checks of :mod:`.checks` (127.0.0.1 by default, only GET, the Host,
 the Origin and the token on every path, an allow-list of the page's files) before anything is
-served; each page's socket is then the hub's (:meth:`.hub.ViewerHub.handler`).
+served; each page's socket is then the hub's (:meth:`.hub.ViewerHub.handler`). A request
+refused there (a wrong or missing token, a foreign Origin) is counted by reason; the first of
+each reason is said on stderr at once, and the counts when the viewer closes.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections import Counter
+from collections.abc import Callable, Iterable
 from urllib.parse import quote
 
 from mocap_stream.adapters.addresses import DEFAULT_HOST
+from mocap_stream.live.lifecycle import warn as warn_stderr
 from mocap_stream.viewer import protocol
 from mocap_stream.viewer.checks import (
     SECURITY_HEADERS,
@@ -37,10 +41,19 @@ def _file_response(body: bytes, content_type: str) -> Response:
 
 
 class ViewerServer:
-    """A bound viewer: ``url`` is the page's address (with the token, if any)."""
+    """A bound viewer: ``url`` is the page's address (with the token, if any); ``refused``
+    counts the requests refused so far, by reason."""
 
-    def __init__(self, hub: ViewerHub, gate: Gate, server: Server) -> None:
+    def __init__(
+        self,
+        hub: ViewerHub,
+        gate: Gate,
+        server: Server,
+        refused: Counter[str],
+        warn: Callable[[str], None],
+    ) -> None:
         self.hub, self.gate, self.server = hub, gate, server
+        self.refused, self.warn = refused, warn
         wildcard = {"0.0.0.0": "127.0.0.1", "::": "[::1]", "": "127.0.0.1"}  # ``::``: IPv6 only
         shown = wildcard.get(gate.host) or url_host(gate.host)
         query = f"?token={quote(gate.token, safe='')}" if gate.token else ""
@@ -54,6 +67,9 @@ class ViewerServer:
         self.server.close(close_connections=False)
         await self.hub.close()
         await self.server.wait_closed()
+        if self.refused:
+            counts = ", ".join(f"{n} {reason}" for reason, n in sorted(self.refused.items()))
+            self.warn(f"mocap-stream: viewer: refused {self.refused.total()} requests: {counts}")
 
 
 async def start_viewer(
@@ -63,8 +79,10 @@ async def start_viewer(
     port: int = DEFAULT_PORT,
     token: str | None = None,
     allow_origins: Iterable[str] = (),
+    warn: Callable[[str], None] = warn_stderr,
 ) -> ViewerServer:
-    """Bind ``host``:``port`` (0 picks a free port) and serve the page and the socket.
+    """Bind ``host``:``port`` (0 picks a free port) and serve the page and the socket;
+    ``warn`` is told of refused requests.
 
     Raises
     ------
@@ -73,6 +91,7 @@ async def start_viewer(
     """
     served = static_files(token)
     gates: list[Gate] = []
+    refused: Counter[str] = Counter()
 
     def process_request(connection: ServerConnection, request: Request) -> Response | None:
         verdict = answer(
@@ -82,6 +101,8 @@ async def start_viewer(
             return None
         if verdict.status == 200:
             return _file_response(verdict.body, verdict.content_type)
+        if verdict.status in (403, 405):  # refused by the gate (a 404 is only a wrong path)
+            _count_refusal(refused, verdict.reason, connection, warn)
         return connection.respond(verdict.status, verdict.reason + "\n")
 
     try:
@@ -96,4 +117,16 @@ async def start_viewer(
         ) from exc
     bound = server.sockets[0].getsockname()[1]
     gates.append(Gate(host, bound, token, frozenset(allow_origins)))
-    return ViewerServer(hub, gates[0], server)
+    return ViewerServer(hub, gates[0], server, refused, warn)
+
+
+def _count_refusal(
+    refused: Counter[str], reason: str, connection: ServerConnection, warn: Callable[[str], None]
+) -> None:
+    """Count a refused request; say the first of its reason, with who sent it."""
+    reason = reason.removeprefix("Forbidden: ").removeprefix("Method Not Allowed: ")
+    refused[reason] += 1
+    if refused[reason] == 1:
+        peer = connection.remote_address
+        who = f"{url_host(str(peer[0]))}:{peer[1]}" if peer else "a peer"
+        warn(f"mocap-stream: viewer: refused a request from {who}: {reason} (more are counted)")

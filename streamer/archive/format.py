@@ -366,6 +366,12 @@ class Archive:
         )
 
 
+def without_cloud_reason(live: WindowConfig) -> str:
+    """Why a category of :meth:`Archive.categories_without_cloud` has no cloud point under
+    ``live``, as the live commands and the viewer's legend say it."""
+    return f"every clip of it is shorter than one {live.window_s:g} s window"
+
+
 def describe_config(config: WindowConfig) -> str:
     """A configuration's fields, as ``archive build`` and ``archive eval`` say them."""
     return (

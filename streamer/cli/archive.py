@@ -26,6 +26,7 @@ from mocap_stream.archive.format import (
     live_record,
     load_archive,
     params_record,
+    without_cloud_reason,
     write_archive,
 )
 from mocap_stream.cli.comparison import COMPARISON_COMMANDS, add_comparison_parsers
@@ -167,8 +168,8 @@ def _say_clouds(archive: Archive) -> None:
 def without_cloud(category: str, live: WindowConfig) -> str:
     """What is said of a category with no cloud point under ``live``."""
     return (
-        f"category {category!r} has no cloud point (every clip of it is shorter than one "
-        f"{live.window_s:g} s window): live points are never placed in it"
+        f"category {category!r} has no cloud point ({without_cloud_reason(live)}): live points "
+        "are never placed in it"
     )
 
 

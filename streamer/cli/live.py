@@ -406,6 +406,7 @@ def run_serve(args: argparse.Namespace) -> int:
 
     from mocap_stream.live.engine import Engine
     from mocap_stream.viewer.hub import ViewerHub
+    from mocap_stream.viewer.marks import PAGE, PageMarks
     from mocap_stream.viewer.running import Feed, serve_engine
     from mocap_stream.viewer.scene import archive_scene
 
@@ -416,7 +417,8 @@ def run_serve(args: argparse.Namespace) -> int:
     archive = load_archive(args.archive or default_archive_path())
     reference = engine_reference(archive, args)
     scene = archive_scene(archive.select(reference.config))  # the clouds the engine runs
-    hub = ViewerHub(scene, config=reference.config)
+    page_marks = PageMarks()  # the page's marks take the control port's path
+    hub = ViewerHub(scene, config=reference.config, marks=page_marks)
     recorder = None
     try:
         feeds: list[Feed] = []
@@ -426,7 +428,7 @@ def run_serve(args: argparse.Namespace) -> int:
             prefix = parse_features_from(args.features_from)
             feeds.append(LslFeatureFeed(reference, prefix=prefix))
         sources = open_sources(args.source, args.joint_map)
-        marks = mark_sources(args, keyboard=False)
+        marks = [*mark_sources(args, keyboard=False), (PAGE, page_marks)]
         recorder = open_recorder(args, sources, marks)
         taps = [] if recorder is None else [recorder.tap]
         engine = Engine(reference, taps=taps, announce=say)
@@ -453,15 +455,18 @@ def run_demo(args: argparse.Namespace) -> int:
     from mocap_stream.adapters.files.demo import DemoPerformer
     from mocap_stream.live.engine import Engine
     from mocap_stream.viewer.hub import ViewerHub
+    from mocap_stream.viewer.marks import PageMarks
     from mocap_stream.viewer.running import serve_engine
     from mocap_stream.viewer.scene import archive_scene
 
     archive = load_archive(default_archive_path())
     engine = Engine(engine_reference(archive, args))
-    hub = ViewerHub(archive_scene(archive), config=engine.config)
+    page_marks = PageMarks()
+    hub = ViewerHub(archive_scene(archive), config=engine.config, marks=page_marks)
     options = _viewer(args, open_browser=not args.no_open)
     try:
         sources = open_sources(args.source) or [DemoPerformer()]
+        sources.append(page_marks)
         stopped = asyncio.run(serve_engine(engine, sources, hub, options))
     except SourceError as exc:
         return _could_not_start(exc, None)

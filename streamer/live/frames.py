@@ -14,6 +14,7 @@ import abc
 import math
 from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -104,6 +105,13 @@ class Mark:
 
 
 Event = Frame | Invalid | Reset | Mark
+
+
+def mark_dict(mark: Mark) -> dict[str, Any]:
+    """The JSON record of a mark (``watch --json``, the viewer's ``mark``): ``stream`` (None:
+    every performer), ``label``, and ``times_s``, each stamped stream's time of the mark in
+    seconds."""
+    return {"stream": mark.stream, "label": mark.label, "times_s": dict(mark.times_s or {})}
 
 
 class MarkTimes:

@@ -13,9 +13,9 @@ import asyncio
 import collections
 import json
 import threading
-from typing import Any, TextIO
+from typing import TextIO
 
-from mocap_stream.live.frames import Mark
+from mocap_stream.live.frames import Mark, mark_dict
 from mocap_stream.live.results import Result, StreamStatus
 
 BACKLOG_LINES = 1_000
@@ -38,12 +38,6 @@ class Sink(abc.ABC):
     @abc.abstractmethod
     async def close(self) -> None:
         """Flush and release what the sink holds."""
-
-
-def mark_dict(mark: Mark) -> dict[str, Any]:
-    """The JSON record of a mark (``watch --json``): ``stream`` (None: every performer),
-    ``label``, and ``times_s``, each stamped stream's time of the mark in seconds."""
-    return {"stream": mark.stream, "label": mark.label, "times_s": dict(mark.times_s or {})}
 
 
 def result_line(item: Result | StreamStatus | Mark, *, as_json: bool) -> str:

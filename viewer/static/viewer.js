@@ -36,7 +36,9 @@ const hook = {
   liveMarkers: {},
   frames: 0,
   listRenders: 0, // times the performer list was rebuilt
+  trailTicks: [], // the marks drawn on the trails: {stream, label, t_s, x, y}, CSS pixels
   exportPng: () => exportPng(),
+  sendMark: (label, stream) => sendMark(label, stream),
 };
 window.mocapViewer = hook;
 
@@ -115,6 +117,8 @@ function receive(message) {
   else if (message.type === "point") onPoint(message);
   else if (message.type === "stream") onStream(message);
   else if (message.type === "spectrum") onSpectrum(message);
+  else if (message.type === "mark") onMark(message);
+  else if (message.type === "mark_refused") onMarkRefused(message);
   else state.ignoredMessages += 1;
 }
 
@@ -132,6 +136,7 @@ function onHello(message) {
   buildLegend();
   updateToggle();
   writeFooter();
+  marksFromHello(message);
   listDirty = true;
 }
 
@@ -155,6 +160,7 @@ function onPoint(p) {
   const newest = s.trail.length ? s.trail[s.trail.length - 1].t_s : -Infinity;
   if (p.t_s < newest) s.trail = []; // the sender's clock went back: it restarted
   if (p.q_I !== null && p.q_C !== null) s.trail.push({ t_s: p.t_s, q_I: p.q_I, q_C: p.q_C });
+  timelineSpan(p.stream, p.t_s - (state.hello.config ? state.hello.config.window_s : 0), p.t_s);
   while (s.trail.length && s.trail[0].t_s < p.t_s - TRAIL_S) s.trail.shift();
   s.last = p;
   listDirty = true;
@@ -163,6 +169,7 @@ function onPoint(p) {
 function onStream(m) {
   const s = streamOf(m.stream, m.state, m.reason);
   if (m.state === "reset" || m.state === "new") {
+    marksOf.delete(m.stream); // its clock starts again: older marks no longer place
     s.trail = [];
     s.last = null;
     s.newAtMs = performance.now();
@@ -248,8 +255,10 @@ function renderStreams() {
         p.duplicate + ", dropped " + p.dropped + ", invalid " + p.invalid + ")"));
     }
     if (s.state === "stale" && s.reason) item.append(el("div", "stream-health", s.reason));
+    item.append(cardTimeline(s.id));
     list.append(item);
   }
+  refreshMarkStreams();
   $("spectrum-stream").textContent = state.selected === null ? "" : "· " + state.selected;
 }
 
@@ -264,6 +273,7 @@ function buildLegend() {
     g.fillStyle = c.colour;
     drawShape(g, c.shape, 18, 18, 13);
     item.append(swatch, el("span", "", c.name + " (" + c.n_clips + ")"));
+    greyIfNoCloud(item, c);
     legend.append(item);
   }
   const marks = state.hello.archive.marks;
@@ -412,6 +422,7 @@ function drawScatter(canvas) {
   hook.plotBox = box;
   hook.drawnMarks = drawMarks(g, sx, sy, font, box);
   drawLive(g, colours, sx, sy, font, m.left + 4, w - m.right - 4);
+  hook.trailTicks = drawTrailMarks(g, sx, sy, font);
   g.restore();
 }
 
@@ -743,7 +754,170 @@ function setupControls() {
     $("pause").setAttribute("aria-pressed", String(state.paused));
   };
   $("export").onclick = () => exportPng();
+  setupMarkControl();
   window.addEventListener("resize", () => (dirty = true));
+}
+
+// ---------------------------------------------------------------- marks
+
+const MARK = "#ffd23f";
+const marksOf = new Map(); // stream id -> {marks: [{label, t_s}], lo, hi}: seconds of its clock
+const usedLabels = []; // newest first, each once: the labels the page offers to pick
+
+function markedStream(id) {
+  let m = marksOf.get(id);
+  if (m === undefined) {
+    m = { marks: [], lo: Infinity, hi: -Infinity };
+    marksOf.set(id, m);
+  }
+  return m;
+}
+
+function timelineSpan(id, lo, hi) {
+  const m = markedStream(id);
+  m.lo = Math.min(m.lo, lo);
+  m.hi = Math.max(m.hi, hi);
+}
+
+function addMark(mark) {
+  // a mark of all performers holds every performer's time: it ticks each of them
+  for (const [id, t_s] of Object.entries(mark.times_s)) {
+    markedStream(id).marks.push({ label: mark.label, t_s });
+    timelineSpan(id, t_s, t_s);
+    streamOf(id);
+  }
+  const at = usedLabels.indexOf(mark.label);
+  if (at >= 0) usedLabels.splice(at, 1);
+  usedLabels.unshift(mark.label);
+  const list = $("mark-labels");
+  list.replaceChildren(...usedLabels.map((label) => {
+    const option = document.createElement("option");
+    option.value = label;
+    return option;
+  }));
+  listDirty = true;
+}
+
+function marksFromHello(message) {
+  for (const m of marksOf.values()) m.marks = [];
+  usedLabels.length = 0;
+  for (const mark of message.marks || []) addMark(mark);
+  const takes = message.takes_marks === true;
+  for (const id of ["mark-label", "mark-stream", "mark-send"]) $(id).disabled = !takes;
+  $("mark-panel").title = takes ? "" : "this viewer runs no live engine: nothing to mark";
+}
+
+function onMark(mark) {
+  addMark(mark);
+  const whom = mark.stream === null ? "every performer" : mark.stream;
+  const times = Object.entries(mark.times_s).map(([id, t]) => id + " " + fixed(t, 1) + " s");
+  markStatus("marked “" + mark.label + "” of " + whom + (times.length ? ": " + times.join(", ") : ""), "");
+}
+
+function onMarkRefused(m) {
+  markStatus("not marked: " + m.reason, "bad");
+}
+
+function markStatus(text, kind) {
+  const status = $("mark-status");
+  status.textContent = text;
+  status.className = kind;
+}
+
+function sendMark(label, stream) {
+  if (!state.connected) markStatus("not marked: no connection to the server", "bad");
+  else if (label.trim() === "") markStatus("type a label first", "bad");
+  else {
+    send({ type: "mark", label, stream });
+    markStatus("marking “" + label.trim() + "”…", "");
+    return true;
+  }
+  return false;
+}
+
+function setupMarkControl() {
+  const go = () => {
+    const stream = $("mark-stream").value;
+    if (sendMark($("mark-label").value, stream === "" ? null : stream)) $("mark-label").value = "";
+  };
+  $("mark-send").onclick = go;
+  $("mark-label").onkeydown = (event) => {
+    if (event.key === "Enter") go();
+  };
+}
+
+function refreshMarkStreams() {
+  const select = $("mark-stream");
+  const ids = [...state.streams.keys()];
+  const shown = [...select.options].slice(1).map((o) => o.value);
+  if (ids.join("\n") === shown.join("\n")) return; // keep the user's choice while it stands
+  const chosen = select.value;
+  const options = [new Option("all performers", "")];
+  for (const id of ids) options.push(new Option(id, id));
+  select.replaceChildren(...options);
+  select.value = ids.includes(chosen) ? chosen : "";
+}
+
+function cardTimeline(id) {
+  const m = marksOf.get(id);
+  const line = el("div", "stream-timeline");
+  if (m === undefined || !(m.hi > m.lo)) return line;
+  const bar = el("div", "timeline-bar");
+  bar.title = fixed(m.lo, 1) + " to " + fixed(m.hi, 1) + " s of " + id + "'s time";
+  for (const mark of m.marks) {
+    const tick = el("span", "timeline-tick");
+    tick.style.left = (100 * (mark.t_s - m.lo) / (m.hi - m.lo)).toFixed(2) + "%";
+    tick.title = mark.label + " · " + fixed(mark.t_s, 1) + " s";
+    tick.dataset.label = mark.label;
+    bar.append(tick);
+  }
+  line.append(bar);
+  if (m.marks.length) {
+    const labels = m.marks.slice(-6).map((k) => k.label + " " + fixed(k.t_s, 1) + " s");
+    line.append(el("div", "timeline-labels", labels.join(" · ")));
+  }
+  return line;
+}
+
+function nearestIndex(trail, t_s) {
+  let best = 0;
+  for (let i = 1; i < trail.length; i++) {
+    if (Math.abs(trail[i].t_s - t_s) < Math.abs(trail[best].t_s - t_s)) best = i;
+  }
+  return best;
+}
+
+function drawTrailMarks(g, sx, sy, font) {
+  const drawn = [];
+  const hop = state.hello.config ? state.hello.config.hop_s : 0;
+  g.font = "600 " + Math.round(font * 0.75) + "px system-ui, sans-serif";
+  g.textAlign = "left";
+  g.textBaseline = "middle";
+  for (const s of state.streams.values()) {
+    const m = marksOf.get(s.id);
+    if (m === undefined || s.trail.length === 0) continue;
+    for (const mark of m.marks) {
+      if (mark.t_s < s.trail[0].t_s - hop) continue; // its part of the trail has faded out
+      const i = nearestIndex(s.trail, mark.t_s);
+      const a = s.trail[Math.max(0, i - 1)], b = s.trail[Math.min(s.trail.length - 1, i + 1)];
+      const x = sx(s.trail[i].q_I), y = sy(s.trail[i].q_C);
+      let dx = sx(b.q_I) - sx(a.q_I), dy = sy(b.q_C) - sy(a.q_C);
+      const length = Math.hypot(dx, dy);
+      [dx, dy] = length > 0 ? [-dy / length, dx / length] : [0, 1]; // across the trail
+      g.lineWidth = 4;
+      g.strokeStyle = MARK;
+      g.beginPath(); g.moveTo(x - 12 * dx, y - 12 * dy); g.lineTo(x + 12 * dx, y + 12 * dy); g.stroke();
+      outlinedText(g, mark.label, x + 16 * Math.abs(dx) + 6, y + 16 * dy);
+      drawn.push({ stream: s.id, label: mark.label, t_s: mark.t_s, x, y });
+    }
+  }
+  return drawn;
+}
+
+function greyIfNoCloud(item, category) {
+  if (!category.no_cloud) return;
+  item.classList.add("no-cloud");
+  item.title = category.name + ": " + category.no_cloud + "; live points are never placed in it";
 }
 
 // ---------------------------------------------------------------- the frame loop
