@@ -36,7 +36,7 @@ const hook = {
   liveMarkers: {},
   frames: 0,
   listRenders: 0, // times the performer list was rebuilt
-  trailTicks: [], // the marks drawn on the trails: {stream, label, t_s, x, y}, CSS pixels
+  trailTicks: [], // the marks drawn on the trails: {stream, label, t_s, x, y (CSS pixels), q_I, q_C}
   exportPng: () => exportPng(),
   sendMark: (label, stream) => sendMark(label, stream),
 };
@@ -908,7 +908,7 @@ function drawTrailMarks(g, sx, sy, font) {
       g.strokeStyle = MARK;
       g.beginPath(); g.moveTo(x - 12 * dx, y - 12 * dy); g.lineTo(x + 12 * dx, y + 12 * dy); g.stroke();
       outlinedText(g, mark.label, x + 16 * Math.abs(dx) + 6, y + 16 * dy);
-      drawn.push({ stream: s.id, label: mark.label, t_s: mark.t_s, x, y });
+      drawn.push({ stream: s.id, label: mark.label, t_s: mark.t_s, x, y, q_I: s.trail[i].q_I, q_C: s.trail[i].q_C });
     }
   }
   return drawn;
