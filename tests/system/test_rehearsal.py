@@ -1,10 +1,13 @@
 """A rehearsal, start to finish, in real processes over real OSC: a take of three sections sent
 to `watch --record` with a mark sent to its control port as each section starts; an archive
-built from the take's marks; a second take (with its marks) sent into `serve` against that
-archive, which finds each section's category; and the report of both takes."""
+built from the take's marks; a second take sent into `serve` against that archive, which finds
+each section's category, its first mark sent to serve's control port and the others typed into
+the viewer page, in a real headless Chromium, as their sections show on it; and the report of
+both takes."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import signal
 import socket
@@ -12,18 +15,22 @@ import subprocess
 import time
 from html.parser import HTMLParser
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from mocap_stream.adapters.osc.marks import encode_mark_request
 from mocap_stream.archive.format import load_archive
 from mocap_stream.recording.export import read_contents
+from test_viewer_browser import browser_page, connected, playwright_factory, until
 
 from conftest import TIMEOUT_S
-from recording_helpers import COMMAND, free_udp_port, record_take, run, start, wait_listening
+from recording_helpers import COMMAND, free_udp_port, run, start, wait_listening
 from synthetic import sections_bvh_text
+from viewer_helpers import page_port
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
+__all__ = ["playwright_factory"]  # the fixture, shared with the page's browser tests
 SECTIONS = ("arms", "legs", "chest")
 
 
@@ -37,6 +44,32 @@ def _points_until(watch: subprocess.Popen[str], t_s: float) -> None:
         if line["type"] == "point" and line["t_s"] >= t_s:
             return
     raise AssertionError(f"no point at {t_s} s within {TIMEOUT_S} s")
+
+
+async def _mark_on_the_page(
+    factory: Any, page_url: str, play: list[str], stream: str, marks: dict[str, float]
+) -> None:
+    """Open the page, run ``play`` (a `send`), and as the page shows ``stream``'s first point
+    at or after each of ``marks``'s times (seconds) type its label and Enter; return once the
+    marks have come back to the page and ``play`` has ended."""
+    async with browser_page(factory) as page:
+        await page.goto(page_url)
+        await connected(page)
+        sender = await asyncio.create_subprocess_exec(*play, stdout=asyncio.subprocess.DEVNULL)
+        try:
+            for label, starts_s in marks.items():
+                shown = f"mocapViewer.state.streams.get('{stream}')?.last?.t_s >= {starts_s}"
+                await until(page, shown)
+                await page.fill("#mark-label", label)
+                await page.press("#mark-label", "Enter")
+                tick = f'#streams li[data-stream="{stream}"] .timeline-tick[data-label="{label}"]'
+                await page.locator(tick).wait_for()
+            assert await sender.wait() == 0
+        finally:
+            if sender.returncode is None:
+                sender.kill()
+                await sender.wait()
+        assert page.errors == []
 
 
 class SegmentRows(HTMLParser):
@@ -60,7 +93,9 @@ class SegmentRows(HTMLParser):
             self.rows[self.section][self.label].append(float(found["data-value"] or "nan"))
 
 
-def test_a_rehearsal_from_marked_takes_to_the_report(tmp_path: Path) -> None:
+def test_a_rehearsal_from_marked_takes_to_the_report(
+    tmp_path: Path, playwright_factory: Any
+) -> None:
     first = tmp_path / "take1.bvh"
     first.write_text(sections_bvh_text({"arms": 8, "legs": 8, "chest": 8}))
     take1 = tmp_path / "take1.mrec"
@@ -99,18 +134,25 @@ def test_a_rehearsal_from_marked_takes_to_the_report(tmp_path: Path) -> None:
     assert [c.category for c in archive.clips] == list(SECTIONS)
     assert all(c.cloud for c in archive.clips)
 
-    # the second take, danced a little differently, sent with its marks into serve
+    # the second take, danced a little differently, sent into serve: the first mark to its
+    # control port, the others typed into the page as their sections (from 7 and 16 s) show
     second = tmp_path / "take2.bvh"
     second.write_text(sections_bvh_text({"arms": 7, "legs": 9, "chest": 8}, seed=1))
-    sent = record_take(second, tmp_path / "take2-sent.mrec", {1: "arms", 420: "legs", 960: "chest"})
     take2 = tmp_path / "take2.mrec"
-    port2 = free_udp_port()
+    port2, control2 = free_udp_port(), free_udp_port()
     serve = start("serve", "--source", f"osc://127.0.0.1:{port2}", "--archive", str(sections),
-                  "--record", str(take2), "--port", "0")  # fmt: skip
+                  "--control", f"osc://127.0.0.1:{control2}", "--record", str(take2),
+                  "--port", "0")  # fmt: skip
     try:
         wait_listening(port2, serve)
-        played = run("send", str(sent), "--to", f"osc://127.0.0.1:{port2}", "--speed", "4")
-        assert played.returncode == 0, played.stderr
+        wait_listening(control2, serve)
+        viewer, _ = page_port(serve)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as director:
+            director.sendto(encode_mark_request("arms"), ("127.0.0.1", control2))
+        play = [*COMMAND, "send", str(second), "--to", f"osc://127.0.0.1:{port2}", "--speed", "2"]
+        typed = {"legs": 7.5, "chest": 16.5}
+        page = f"http://127.0.0.1:{viewer}/"
+        asyncio.run(_mark_on_the_page(playwright_factory, page, play, "take2", typed))
         time.sleep(0.5)
         serve.send_signal(signal.SIGINT)
         _, stderr = serve.communicate(timeout=TIMEOUT_S)
@@ -118,7 +160,14 @@ def test_a_rehearsal_from_marked_takes_to_the_report(tmp_path: Path) -> None:
         if serve.poll() is None:
             serve.kill()
             serve.communicate()
-    assert [m.label for m in read_contents(take2).marks] == list(SECTIONS), stderr
+    contents = read_contents(take2)
+    assert [m.label for m in contents.marks] == list(SECTIONS), stderr
+    urls = [contents.reader.sources[m.source].url for m in contents.marks]
+    assert urls == [f"osc://127.0.0.1:{control2}", "viewer", "viewer"]  # legs, chest: the page
+    # each typed mark inside its section (legs 7 to 16 s, chest 16 to 24 s), after the point
+    # the page showed
+    assert 7.5 <= dict(contents.marks[1].times_s)["take2"] < 16.0, contents.marks
+    assert 16.5 <= dict(contents.marks[2].times_s)["take2"] < 24.0, contents.marks
 
     report = tmp_path / "rehearsal.html"
     made = run("report", str(take1), str(take2), "--archive", str(sections), "--out", str(report))
