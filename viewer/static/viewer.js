@@ -821,6 +821,7 @@ function onMarkRefused(m) {
 function markStatus(text, kind) {
   const status = $("mark-status");
   status.textContent = text;
+  status.title = text; // all of it, where the header cuts it short
   status.className = kind;
 }
 
