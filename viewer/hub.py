@@ -273,6 +273,7 @@ class ViewerHub(Sink):
         if sock is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
         page = _Page(connection)
+        n_marks = self._n_marks  # those in the hello
         try:
             async with asyncio.timeout(self.stall_s):
                 await connection.send(self.hello())
@@ -281,6 +282,9 @@ class ViewerHub(Sink):
             return
         for key, text in self._latest.items():
             page.offer(key, text)
+        missed = min(self._n_marks - n_marks, len(self._marks))  # put while the hello went out
+        for i, mark in enumerate(list(self._marks)[len(self._marks) - missed :]):
+            page.offer(("mark", str(n_marks + 1 + i)), protocol.encode(protocol.mark_message(mark)))
         self._pages.add(page)
         writer = asyncio.create_task(self._write(page))
         try:
