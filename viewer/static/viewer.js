@@ -36,7 +36,7 @@ const hook = {
   liveMarkers: {},
   frames: 0,
   listRenders: 0, // times the performer list was rebuilt
-  trailTicks: [], // the marks drawn on the trails: {stream, label, t_s, x, y (CSS pixels), q_I, q_C}
+  trailTicks: [], // the marks drawn on the trails: {stream, label, t_s, x, y (CSS px), q_I, q_C}
   exportPng: () => exportPng(),
   sendMark: (label, stream) => sendMark(label, stream),
 };
@@ -811,7 +811,8 @@ function onMark(mark) {
   addMark(mark);
   const whom = mark.stream === null ? "every performer" : mark.stream;
   const times = Object.entries(mark.times_s).map(([id, t]) => id + " " + fixed(t, 1) + " s");
-  markStatus("marked “" + mark.label + "” of " + whom + (times.length ? ": " + times.join(", ") : ""), "");
+  const when = times.length ? ": " + times.join(", ") : "";
+  markStatus("marked “" + mark.label + "” of " + whom + when, "");
 }
 
 function onMarkRefused(m) {
@@ -907,9 +908,13 @@ function drawTrailMarks(g, sx, sy, font) {
       [dx, dy] = length > 0 ? [-dy / length, dx / length] : [0, 1]; // across the trail
       g.lineWidth = 4;
       g.strokeStyle = MARK;
-      g.beginPath(); g.moveTo(x - 12 * dx, y - 12 * dy); g.lineTo(x + 12 * dx, y + 12 * dy); g.stroke();
+      g.beginPath();
+      g.moveTo(x - 12 * dx, y - 12 * dy);
+      g.lineTo(x + 12 * dx, y + 12 * dy);
+      g.stroke();
       outlinedText(g, mark.label, x + 16 * Math.abs(dx) + 6, y + 16 * dy);
-      drawn.push({ stream: s.id, label: mark.label, t_s: mark.t_s, x, y, q_I: s.trail[i].q_I, q_C: s.trail[i].q_C });
+      const { q_I, q_C } = s.trail[i];
+      drawn.push({ stream: s.id, label: mark.label, t_s: mark.t_s, x, y, q_I, q_C });
     }
   }
   return drawn;
