@@ -1,8 +1,8 @@
 """Marks on the viewer page in a real headless Chromium (Debian's package), driven by
 Playwright: a label typed into a `serve` page and Enter (or picked, for one performer, and the
 button) is recorded by `serve --record` and ticks the trail and the performer's timeline; a
-wrong label and a lost server are said on the page; a mark of every performer ticks each; a
-category with no cloud point is greyed on the legend, saying why.
+wrong label and a lost server are said on the page; a mark of every performer ticks each, its
+label shown as text even when it holds markup; a category with no cloud point is greyed on the legend, saying why.
 
 Skipped, with the reason, when the browser or Playwright is missing; failed under CI=true.
 """
@@ -135,6 +135,9 @@ def test_a_label_typed_into_the_page_is_recorded_and_ticks_the_trail_and_timelin
     run(test)
 
 
+LABEL = 'together <img src=x onerror="window.marked = 1">'  # a label is text, never markup
+
+
 def test_a_mark_of_every_performer_ticks_each_trail_at_its_nearest_point(
     playwright_factory: Any,
 ) -> None:
@@ -151,18 +154,22 @@ def test_a_mark_of_every_performer_ticks_each_trail_at_its_nearest_point(
                 await feed(hub, first + second)  # each its own fan-out: whole trails
                 await until(page, f"mocapViewer.liveMarkers.ben?.q_I === {second[-1].q_I}")
                 at = {"ana": first[3].t_s + 0.2, "ben": second[6].t_s - 0.2}
-                hub.mark(Mark(None, "together", 0.0, at))
+                hub.mark(Mark(None, LABEL, 0.0, at))
                 await until(page, "mocapViewer.trailTicks.length === 2")
                 ticks = await page.evaluate("mocapViewer.trailTicks")
                 placed = {t["stream"]: (t["q_I"], t["q_C"], t["label"]) for t in ticks}
                 assert placed == {
-                    "ana": (first[3].q_I, first[3].q_C, "together"),
-                    "ben": (second[6].q_I, second[6].q_C, "together"),
+                    "ana": (first[3].q_I, first[3].q_C, LABEL),
+                    "ben": (second[6].q_I, second[6].q_C, LABEL),
                 }
                 for stream in ("ana", "ben"):
                     card = page.locator(f'#streams li[data-stream="{stream}"]')
                     title = await card.locator(".timeline-tick").get_attribute("title")
-                    assert title == f"together · {at[stream]:.1f} s"
+                    assert title == f"{LABEL} · {at[stream]:.1f} s"
+                    shown = await card.locator(".timeline-labels").text_content()
+                    assert shown == f"{LABEL} {at[stream]:.1f} s"  # as text, never markup
+                assert await page.locator("#streams img, #mark-labels img").count() == 0
+                assert await page.evaluate("window.marked === undefined")
                 await shot(page, "mark-of-all")
                 assert console == [] and page.errors == []
         finally:
