@@ -2,7 +2,8 @@
 Playwright: a label typed into a `serve` page and Enter (or picked, for one performer, and the
 button) is recorded by `serve --record` and ticks the trail and the performer's timeline; a
 wrong label and a lost server are said on the page; a mark of every performer ticks each, its
-label shown as text even when it holds markup; a category with no cloud point is greyed on the legend, saying why.
+label shown as text even when it holds markup; a category with no cloud point is greyed on
+the legend, saying why.
 
 Skipped, with the reason, when the browser or Playwright is missing; failed under CI=true.
 """
