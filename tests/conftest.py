@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -16,15 +17,24 @@ TIMEOUT_S = 30.0 * float(os.environ.get("MOCAP_STREAM_TIMEOUT_FACTOR", "1"))
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The tiers by place: everything under tests/system runs whole systems in processes (slow);
-    the browser and LSL files carry their own marker too."""
+    every test that drives Chromium (through the ``playwright_factory`` fixture) is a browser
+    test, and the LSL files carry their own marker."""
     for item in items:
         path = item.path.relative_to(REPO / "tests")
         if path.parts[0] == "system":
             item.add_marker(pytest.mark.slow)
-        if path.stem == "test_viewer_browser":
+        if "playwright_factory" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.browser)
         if path.stem.startswith("test_lsl"):
             item.add_marker(pytest.mark.lsl)
+
+
+@pytest.fixture
+def playwright_factory() -> Any:
+    """Playwright's ``async_playwright`` for a test that drives Chromium (browser_helpers)."""
+    from browser_helpers import require_browser
+
+    return require_browser()
 
 
 def shared_clips() -> list[Path]:

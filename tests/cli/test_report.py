@@ -16,14 +16,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+from browser_helpers import browser_page, shot
 from mocap_stream.archive.evaluate import davies_bouldin
 
-from conftest import REPO, TIMEOUT_S
+from conftest import TIMEOUT_S
 from recording_helpers import record_take, run
 from synthetic import sections_bvh_text
 
 pytestmark = pytest.mark.slow
-CHROMIUM = Path("/usr/bin/chromium")
 RATE_HZ = 60.0
 HOP_S, WINDOW_S = 0.5, 3.0  # the default live configuration's
 CATEGORIES = ["arms", "legs", "chest"]  # the archive's order: the first take's marks
@@ -138,34 +138,20 @@ def test_the_reports_numbers_are_watchs_and_the_second_take_finds_each_section(
 
 
 def test_the_report_renders_whole_in_chromium_from_disk(
-    takes: tuple[Path, list[Path]], tmp_path: Path
+    takes: tuple[Path, list[Path]], tmp_path: Path, playwright_factory: Any
 ) -> None:
-    try:
-        from playwright.async_api import async_playwright
-    except ImportError as exc:
-        pytest.skip(f"Playwright is not installed ({exc})")
-    if not CHROMIUM.is_file():
-        pytest.skip(f"no Chromium at {CHROMIUM}")
     archive, recordings = takes
     out = tmp_path / "report.html"
     assert run("report", *map(str, recordings), "--archive", str(archive), "--out",
                str(out)).returncode == 0  # fmt: skip
-    artifacts = REPO / "tests" / "artifacts"
-    artifacts.mkdir(exist_ok=True)
 
     async def look() -> tuple[list[str], list[str], dict[str, Any]]:
-        async with async_playwright() as playwright:
-            browser = await playwright.chromium.launch(
-                executable_path=str(CHROMIUM), args=["--headless", "--no-sandbox", "--disable-gpu"]
-            )
-            page = await browser.new_page(viewport={"width": 1100, "height": 900})
-            errors: list[str] = []
+        async with browser_page(playwright_factory, 1100, 900) as page:
             requests: list[str] = []
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("console", lambda m: page.errors.append(m.text) if m.type == "error" else None)
             page.on("request", lambda r: requests.append(r.url))
             await page.goto(out.as_uri(), timeout=TIMEOUT_S * 1000)
-            await page.screenshot(path=str(artifacts / "report.png"), full_page=True)
+            await shot(page, "report", full_page=True)
             found = await page.evaluate(
                 """() => ({
                     sections: [...document.querySelectorAll('section')].map(s => s.id),
@@ -176,8 +162,7 @@ def test_the_report_renders_whole_in_chromium_from_disk(
                     height: document.body.scrollHeight,
                 })"""
             )
-            await browser.close()
-            return errors, requests, found
+            return page.errors, requests, found
 
     errors, requests, found = asyncio.run(look())
     assert errors == []

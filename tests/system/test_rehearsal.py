@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from browser_helpers import browser_page, connected, until
 from mocap_stream.adapters.osc.marks import encode_mark_request
 from mocap_stream.archive.format import load_archive
 from mocap_stream.recording.export import read_contents
-from test_viewer_browser import browser_page, connected, playwright_factory, until
 
 from conftest import TIMEOUT_S
 from recording_helpers import COMMAND, free_udp_port, run, start, wait_listening
@@ -30,7 +30,6 @@ from synthetic import sections_bvh_text
 from viewer_helpers import page_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
-__all__ = ["playwright_factory"]  # the fixture, shared with the page's browser tests
 SECTIONS = ("arms", "legs", "chest")
 
 

@@ -9,24 +9,22 @@ from __future__ import annotations
 import asyncio
 import itertools
 import json
-import os
 import signal
 import socket
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-import pytest
+from browser_helpers import browser_page, connected, feed, run, shot, until
 from mocap_stream.archive.format import default_archive_path, load_archive
 from mocap_stream.live.results import State, StreamStatus
 from mocap_stream.viewer.hub import ViewerHub
 from mocap_stream.viewer.scene import Mark, archive_scene
 from mocap_stream.viewer.server import start_viewer
 
-from conftest import REPO, TIMEOUT_S
 from synthetic import changing_bvh_text
 from viewer_helpers import (
     COMMAND,
@@ -41,75 +39,8 @@ from viewer_helpers import (
     wait_listening,
 )
 
-CHROMIUM = Path("/usr/bin/chromium")
-ARTIFACTS = REPO / "tests" / "artifacts"
-BROWSER_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
-WAIT_MS = TIMEOUT_S * 1000
-
-
 SHIPPED = load_archive(default_archive_path())
 N_WINDOWS = sum(len(clip.cloud or ()) for clip in SHIPPED.clips)  # 1078 in the shipped archive
-
-
-def _require_browser() -> Any:
-    try:
-        from playwright.async_api import async_playwright
-    except ImportError as exc:
-        reason = f"Playwright for Python is not installed ({exc}); pip install '.[test]'"
-    else:
-        if CHROMIUM.is_file():
-            return async_playwright
-        reason = f"no Chromium at {CHROMIUM}; apt-get install chromium chromium-driver"
-    if os.environ.get("CI") == "true":
-        pytest.fail(reason)
-    pytest.skip(reason)
-
-
-@pytest.fixture
-def playwright_factory() -> Any:
-    return _require_browser()
-
-
-def run(test: Callable[[], Awaitable[None]]) -> None:
-    async def guarded() -> None:
-        async with asyncio.timeout(3 * TIMEOUT_S):
-            await test()
-
-    asyncio.run(guarded())
-
-
-@asynccontextmanager
-async def browser_page(factory: Any, width: int = 1600, height: int = 1000) -> AsyncIterator[Any]:
-    """A fresh page; page errors are collected in ``page.errors``."""
-    async with factory() as playwright:
-        browser = await playwright.chromium.launch(executable_path=str(CHROMIUM), args=BROWSER_ARGS)
-        page = await browser.new_page(viewport={"width": width, "height": height})
-        page.errors = []
-        page.on("pageerror", lambda error: page.errors.append(str(error)))
-        try:
-            yield page
-        finally:
-            await browser.close()
-
-
-async def shot(page: Any, name: str, *, full_page: bool = False) -> None:
-    ARTIFACTS.mkdir(exist_ok=True)
-    await page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=full_page)
-
-
-async def until(page: Any, expression: str) -> None:
-    """Wait for a JavaScript expression to hold (as a function: the page's CSP forbids eval)."""
-    await page.wait_for_function(f"() => ({expression})", timeout=WAIT_MS)
-
-
-async def connected(page: Any) -> None:
-    await until(
-        page,
-        "window.mocapViewer && mocapViewer.state.connected && mocapViewer.state.hello !== null",
-    )
 
 
 async def drawn_colours(page: Any) -> int:
@@ -125,12 +56,6 @@ async def drawn_colours(page: Any) -> int:
             }"""
         )
     )
-
-
-async def feed(hub: ViewerHub, results: list[Any], *, gap_s: float = 0.02) -> None:
-    for result in results:
-        hub.put(result)
-        await asyncio.sleep(gap_s)
 
 
 def test_the_page_draws_the_archive_and_a_moving_live_point(playwright_factory: Any) -> None:

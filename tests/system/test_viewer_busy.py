@@ -15,20 +15,18 @@ from typing import Any
 
 import numpy as np
 import pytest
+from browser_helpers import browser_page, connected, run, shot
+from browser_helpers import until as page_until
 from mocap_stream.adapters.osc.native import NativeDecoder, encode_frame, encode_skeleton
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.live.engine import Engine
 from mocap_stream.method.skeleton import map_roles
 from mocap_stream.viewer.server import start_viewer
-from test_viewer_browser import browser_page, connected, playwright_factory, run, shot
-from test_viewer_browser import until as page_until
 from websockets.asyncio.client import ClientConnection, connect
 
 from live_helpers import REFERENCE, bound, role_clip, total_frames, until
 from synthetic import skeleton
 from viewer_helpers import shipped_hub
-
-__all__ = ["playwright_factory"]  # the fixture, imported to be found
 
 NAMES = tuple(name for name, _, _ in skeleton())
 SOURCE = "osc://busy"

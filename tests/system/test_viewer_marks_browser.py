@@ -16,21 +16,20 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from browser_helpers import (
+    browser_page,
+    connected,
+    feed,
+    run,
+    shot,
+    until,
+)
 from mocap_stream.archive.format import load_archive
 from mocap_stream.live.frames import Mark
 from mocap_stream.recording.export import read_contents
 from mocap_stream.viewer.hub import ViewerHub
 from mocap_stream.viewer.scene import archive_scene
 from mocap_stream.viewer.server import start_viewer
-from test_viewer_browser import (
-    browser_page,
-    connected,
-    feed,
-    playwright_factory,
-    run,
-    shot,
-    until,
-)
 
 from synthetic import bvh_text, make_separable_dataset
 from viewer_helpers import (
@@ -46,7 +45,6 @@ from viewer_helpers import (
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-__all__ = ["playwright_factory"]  # the fixture, shared with the page's other browser tests
 
 
 def console_errors(page: Any) -> list[str]:
