@@ -301,7 +301,9 @@ class Archive:
         """The live configuration with ``changes`` (WindowConfig fields, such as ``window_s``)
         replaced: of the archive's configurations, the first whose fields equal the given ones
         (so ``height_s``, which no live command gives, is that configuration's own), else
-        :attr:`live` (the default configuration for a version-1 archive) with them replaced.
+        :attr:`live` (the default configuration for a version-1 archive) with them replaced, and
+        with a height span of 3/4 of the window where the live one is not below the new window
+        (a build refuses such a pair; 3/4 is the shipped 2 s window's 1.5 s).
 
         Raises
         ------
@@ -312,7 +314,10 @@ class Archive:
             changed = replace(config, **changes)
             if changed == config:  # max_gap_s, which changes no point, is the changes' own
                 return changed
-        return replace(self.live or WindowConfig(), **changes)
+        config = replace(self.live or WindowConfig(), **changes)
+        if "height_s" not in changes and config.height_s >= config.window_s:
+            config = replace(config, height_s=0.75 * config.window_s)
+        return config
 
     def categories_without_cloud(self) -> list[str]:
         """Categories none of whose clips has a point in :attr:`live`'s clouds, sorted: live

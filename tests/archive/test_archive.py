@@ -202,6 +202,8 @@ def test_shipped_archive_has_four_windows_the_default_first() -> None:
         assert config in shipped.configs
     assert shipped.config_for() == WindowConfig()  # nothing given: the first
     assert shipped.config_for(window_s=5.0) == WindowConfig(window_s=5.0)  # none: refused later
+    # a window no longer than the live height gets a height the build accepts
+    assert shipped.config_for(window_s=1.5) == WindowConfig(window_s=1.5, height_s=1.125)
 
 
 @pytest.mark.slow
