@@ -12,7 +12,7 @@ import numpy as np
 from mocap_stream.adapters.files.bvh import load_replay
 from mocap_stream.adapters.osc.udp import OscUdpSource
 from mocap_stream.live.engine import Engine, Reference
-from mocap_stream.live.frames import Event, Source
+from mocap_stream.live.frames import Event, Frame, Source
 from mocap_stream.live.results import Result, StreamStatus
 from mocap_stream.live.sinks import Sink
 from mocap_stream.method.bvh import parse_bvh, read_bvh
@@ -55,11 +55,12 @@ async def until(condition: Callable[[], bool], *, what: str = "the condition") -
 
 
 async def receive_while(
-    sending: Awaitable[object], source: Source, *, at_least: int | None = None
+    sending: Awaitable[object], source: Source, *, at_least: int
 ) -> list[Event]:
     """Everything the source yields while ``sending`` (a sender, a task or future) runs, and
-    after it until ``at_least`` events have come (:func:`until`), or for 0.2 s when no count is
-    given; then the source is closed."""
+    after it until ``at_least`` events have come (:func:`until`: on a busy machine the last
+    datagrams may still wait in the socket when the sender is done); then the source is
+    closed."""
     events: list[Event] = []
 
     async def read() -> None:
@@ -68,10 +69,13 @@ async def receive_while(
 
     reader = asyncio.create_task(read())
     await sending
-    if at_least is None:
-        await asyncio.sleep(0.2)
-    else:
+    try:
         await until(lambda: len(events) >= at_least, what=f"{at_least} events")
+    except AssertionError as exc:
+        others = [e for e in events if not isinstance(e, Frame)]
+        raise AssertionError(
+            f"{exc}: {len(events)} came, the frames' others {others[:5]}"
+        ) from None
     await source.close()
     await reader
     return events

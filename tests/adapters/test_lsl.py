@@ -256,22 +256,25 @@ def test_an_outlet_that_goes_and_returns_makes_the_stream_stale_then_live(source
         first.terminate()
         await first.wait()
         await until(lambda: sink.states()[-1:] == ["stale"], "the stream went stale")
-        gone_s = source.frames[-1].t_s
         n_before = len(sink.results)
+        restart_s = pylsl.local_clock()  # the second outlet's frames are stamped after this
         again = await spawn(*outlet)
         await until(lambda: sink.states()[-1:] == ["live"], "the stream was live again")
         await until(lambda: len(sink.results) > n_before + 2, "points came again")
         await stopped(task)
         again.terminate()
         await again.wait()
-        return sink, source, gone_s
+        return sink, source, restart_s
 
-    sink, source, gone_s = asyncio.run(run())
+    # the first outlet's last frames may still be on their way when the stream goes stale on a
+    # busy machine, so the two outlets' frames are told apart by their LSL time stamps
+    sink, source, restart_s = asyncio.run(run())
     assert sink.states() == ["new", "live", "stale", "live"]
     assert sink.statuses[2].reason.startswith("no frame for ")
-    after = [f for f in source.frames if f.t_s > gone_s]
+    gone_s = max(f.t_s for f in source.frames if f.t_s < restart_s)
+    after = [f for f in source.frames if f.t_s > restart_s]
     assert after and after[0].t_s - gone_s > 0.25  # the silence is a gap, never bridged
-    windows_after = [r for r in sink.results if r.t_s > gone_s]
+    windows_after = [r for r in sink.results if r.t_s > restart_s]
     assert windows_after and windows_after[0].t_s - after[0].t_s >= config.window_s - 1e-9
     lost = [e for e in source.events_seen if getattr(e, "reason", None) == "lost"]
     assert len(lost) == (0 if source_id else 1)  # only a stream without a source_id is resolved

@@ -20,7 +20,7 @@ from mocap_stream.live.frames import Event, Frame
 from mocap_stream.method.skeleton import LAYOUTS, ROLES, map_roles
 
 from conftest import TIMEOUT_S, require_shared
-from live_helpers import receive_while
+from live_helpers import receive_while, until
 from synthetic import bvh_text, with_reference_pose
 
 
@@ -62,12 +62,14 @@ def lead_in_file(tmp_path: Path) -> Path:
 
 
 def test_send_delivers_every_frame(lead_in_file: Path) -> None:
+    n_frames = len(_replayed(lead_in_file))
+
     async def run() -> tuple[list[Event], SendSummary]:
         source = OscUdpSource("127.0.0.1", 0, NativeDecoder())
         await source.start()
         to = f"osc://127.0.0.1:{source.port}"
         sending = asyncio.ensure_future(send_bvh(lead_in_file, to, speed=40.0))
-        events = await receive_while(sending, source)
+        events = await receive_while(sending, source, at_least=n_frames)
         return events, sending.result()
 
     events, summary = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
@@ -88,7 +90,8 @@ def test_the_skeleton_goes_first_and_then_every_second(lead_in_file: Path) -> No
         transport, _ = await loop.create_datagram_endpoint(Collect, local_addr=("127.0.0.1", 0))
         port = transport.get_extra_info("sockname")[1]
         summary = await send_bvh(lead_in_file, f"osc://127.0.0.1:{port}", speed="max", stream="p")
-        await asyncio.sleep(0.2)
+        n_sent = summary.n_frames + summary.n_skeletons
+        await until(lambda: len(datagrams) >= n_sent, what=f"{n_sent} datagrams")
         transport.close()
         return summary
 
@@ -118,6 +121,8 @@ def test_the_skeleton_goes_first_and_then_every_second(lead_in_file: Path) -> No
 
 @pytest.mark.slow
 def test_the_command_line_sends_in_a_real_process(lead_in_file: Path) -> None:
+    n_frames = len(_replayed(lead_in_file))
+
     async def run() -> tuple[list[Event], int | None, bytes, str]:
         source = OscUdpSource("127.0.0.1", 0, NativeDecoder())
         await source.start()
@@ -128,7 +133,7 @@ def test_the_command_line_sends_in_a_real_process(lead_in_file: Path) -> None:
             stdout=subprocess.PIPE,
         )
         communicating = asyncio.ensure_future(process.communicate())
-        events = await receive_while(communicating, source)
+        events = await receive_while(communicating, source, at_least=n_frames)
         return events, process.returncode, communicating.result()[0], to
 
     events, status, stdout, to = asyncio.run(asyncio.wait_for(run(), TIMEOUT_S))
@@ -140,6 +145,7 @@ def test_the_command_line_sends_in_a_real_process(lead_in_file: Path) -> None:
 @pytest.mark.parametrize("clip", ["cmu_60_01.bvh", "cmu_07_03.bvh"])
 def test_shared_clips_over_the_wire(clip: str) -> None:
     path = next(require_shared().glob(f"*/{clip}"))
+    n_frames = len(_replayed(path))
 
     async def run() -> list[Event]:
         source = OscUdpSource("127.0.0.1", 0, NativeDecoder())
@@ -147,7 +153,8 @@ def test_shared_clips_over_the_wire(clip: str) -> None:
         to = f"osc://127.0.0.1:{source.port}"
         # a finite speed: at max the loop reads one datagram a turn while the sender writes 16,
         # and a loaded machine's socket buffer then overflows
-        return await receive_while(asyncio.ensure_future(send_bvh(path, to, speed=20.0)), source)
+        sending = asyncio.ensure_future(send_bvh(path, to, speed=20.0))
+        return await receive_while(sending, source, at_least=n_frames)
 
     _check_received(asyncio.run(asyncio.wait_for(run(), TIMEOUT_S)), path, path.stem)
 

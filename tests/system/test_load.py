@@ -33,7 +33,7 @@ def test_a_minute_of_16_performers_and_100_pages_loses_nothing() -> None:
         assert line["lost"] == {"late_duplicate_dropped": [0, 0, 0], "kernel_drops": 0}, line
     final = lines[-1]
     assert final["streams_in_summary"] == STREAMS
-    assert final["frames_sent_total"] > STREAMS * 120 * 55  # about a minute of every stream
+    assert final["frames_sent_total"] > STREAMS * 120 * 55, final  # about a minute of each
     assert final["frames_taken_total"] == final["frames_sent_total"], final
     assert final["frames_lost_most_in_a_stream"] == 0
     assert final["late_duplicate_dropped_total"] == [0, 0, 0]
