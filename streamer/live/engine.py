@@ -32,7 +32,7 @@ from mocap_stream.live.lifecycle import started, warn
 from mocap_stream.live.results import Result, State, StreamStatus
 from mocap_stream.live.ring import DueWindow, Pose, StreamBuffer, StreamCounts, pose_frames
 from mocap_stream.live.sinks import Sink
-from mocap_stream.method.windows import WindowConfig, window_features
+from mocap_stream.method.windows import WindowConfig, speed_features
 
 QUEUE_EVENTS = 10_000  # between the sources and the engine
 BATCH_EVENTS = 2_000  # events taken per round before the due windows are scored
@@ -302,9 +302,8 @@ class Engine:
 
     def _score_chunk(self, due: list[tuple[str, DueWindow, Health]]) -> list[Result]:
         """Score ``due`` windows as one stack and hand their results to the sinks at once."""
-        windows = np.stack([window.samples for _, window, _ in due])
-        heights = np.array([window.height for _, window, _ in due])
-        q, speed, psd = window_features(windows, heights, self.config)
+        speed = np.stack([window.speed for _, window, _ in due])
+        q, psd = speed_features(speed, self.config)
         moving = np.flatnonzero(~np.isnan(q[:, 0]))
         index, distance = nearest(self.reference.points, q[moving])
         now_s = self.clock()

@@ -27,8 +27,8 @@ import numpy as np
 from mocap_stream.errors import FeatureError
 from mocap_stream.live.frames import Frame
 from mocap_stream.method import speed as sp
-from mocap_stream.method.skeleton import ROLES
-from mocap_stream.method.windows import WindowConfig, first_scored_index
+from mocap_stream.method.skeleton import PRINCIPAL, ROLES
+from mocap_stream.method.windows import WindowConfig, first_scored_index, window_speed
 
 
 @dataclass
@@ -56,6 +56,9 @@ class DueWindow:
         Its last grid time, sender seconds.
     samples : ndarray, (n_window, n_roles, 3)
         A copy of the ring's samples, pelvis frame, source unit.
+    speed : ndarray, (n_window - 1,)
+        Its speed v, body heights per second: what
+        :func:`~mocap_stream.method.windows.window_features` makes of ``samples``.
     height : float
         The stream's body height H.
     arrival_s : float
@@ -64,6 +67,7 @@ class DueWindow:
 
     t_s: float
     samples: np.ndarray
+    speed: np.ndarray
     height: float
     arrival_s: float
 
@@ -130,6 +134,11 @@ class StreamBuffer:
         self.capacity = config.n_window + margin
         self._grid_hz, self._n_window, self._n_hop = config.grid_hz, config.n_window, config.n_hop
         self._ring = np.zeros((self.capacity, len(ROLES), 3))
+        # the stream's own filter of the principal joints / H, made once per grid sample: inside a
+        # window, away from its ends, the window's filter gives the same values
+        self._radius = sp.smooth_radius(config.dt_s, sigma_s=config.sigma_s)
+        self._smooth = np.zeros_like(self._ring[:, PRINCIPAL])
+        self._smoothed_to = 0  # next grid index without its stream-wide filtered value
         self._frames_in = np.zeros(self.capacity, dtype=np.int64)  # frames per grid sample
         self._first_scored = first_scored_index(config)
         self.counts = StreamCounts()
@@ -261,5 +270,43 @@ class StreamBuffer:
             slots = np.arange(j - n_window + 1, j + 1) % self.capacity
             assert self.t0_s is not None
             t_s = self.t0_s + j / self.config.grid_hz
-            due.append(DueWindow(t_s, self._ring[slots], self.height, arrival_s))
+            samples = self._ring[slots]
+            speed = self._window_speed(j, samples)
+            due.append(DueWindow(t_s, samples, speed, self.height, arrival_s))
         return due
+
+    def _window_speed(self, j: int, samples: np.ndarray) -> np.ndarray:
+        """The speed of the window ending at grid index ``j`` (its ``samples`` (n_window, n_roles,
+        3)), as :func:`~mocap_stream.method.windows.window_features` computes it, to the bit:
+        the stream-wide filter inside, the window's own (mode "nearest") ``radius`` samples from
+        each end, filtered from the ``2 radius`` samples there."""
+        assert self.height is not None
+        config, radius, n_window = self.config, self._radius, self._n_window
+        if radius == 0 or 2 * radius >= n_window:  # no inside: the window's own filter throughout
+            filtered = sp.smooth(
+                samples[:, PRINCIPAL] / self.height, config.dt_s, sigma_s=config.sigma_s
+            )
+            return window_speed(filtered, config)
+        self._smooth_until(j - radius + 1)
+        ends = np.stack([samples[: 2 * radius], samples[-2 * radius :]])[:, :, PRINCIPAL]
+        ends = sp.smooth(ends / self.height, config.dt_s, sigma_s=config.sigma_s)
+        inside = np.arange(j - n_window + 1 + radius, j - radius + 1) % self.capacity
+        filtered = np.concatenate([ends[0, :radius], self._smooth[inside], ends[1, radius:]])
+        return window_speed(filtered, config)
+
+    def _smooth_until(self, stop: int) -> None:
+        """Make the stream-wide filtered values of grid indices up to ``stop`` (exclusive), from
+        the ring's samples (each needs the ``radius`` samples after it, so ``stop + radius <=``
+        the next index to fill). Values next to a gap are wrong and never read: a window that
+        reads one holds all the samples it was made of."""
+        assert self.height is not None
+        config, radius = self.config, self._radius
+        start = max(self._smoothed_to, self._next_j - self.capacity + radius)
+        if stop <= start:
+            return
+        slots = np.arange(start - radius, stop + radius) % self.capacity
+        filtered = sp.smooth(
+            self._ring[slots][:, PRINCIPAL] / self.height, config.dt_s, sigma_s=config.sigma_s
+        )
+        self._smooth[slots[radius : len(slots) - radius]] = filtered[radius : len(slots) - radius]
+        self._smoothed_to = stop

@@ -27,6 +27,7 @@ LEAD_IN_MAX_FRAMES = 5
 MAX_SIGMA_SAMPLES = 500.0  # a wider Gaussian (8 sigma = 4000 taps) is a mistake, and slow
 MAX_RATE_HZ = 1e4  # frames or samples closer than 0.1 ms are damage, not motion capture
 SIGMA_S = 0.025  # default standard deviation of the Gaussian jitter filter, seconds
+TRUNCATE = 4.0  # the Gaussian's taps reach this many standard deviations either side
 TRIM_RATIO = 0.75  # whole clips keep the speed between the first and last sample above this x mean
 
 
@@ -192,8 +193,17 @@ def smooth(positions: np.ndarray, dt_s: float, *, sigma_s: float) -> np.ndarray:
             f"{MAX_SIGMA_SAMPLES:g} (lower sigma_s or the rate)"
         )
     return np.asarray(
-        gaussian_filter1d(positions, sigma=sigma_s / dt_s, axis=-3, mode="nearest", truncate=4.0)
+        gaussian_filter1d(
+            positions, sigma=sigma_s / dt_s, axis=-3, mode="nearest", truncate=TRUNCATE
+        )
     )
+
+
+def smooth_radius(dt_s: float, *, sigma_s: float) -> int:
+    """Samples either side that :func:`smooth` reads for one output sample (scipy's radius);
+    0 for ``sigma_s`` 0. An output sample at least this far from both ends of the array depends
+    on the samples around it only, not on the array's ends."""
+    return int(TRUNCATE * (sigma_s / dt_s) + 0.5)  # as scipy rounds it
 
 
 def trim_bounds(v: np.ndarray, *, ratio: float = TRIM_RATIO) -> tuple[int, int]:

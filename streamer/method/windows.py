@@ -213,12 +213,31 @@ def window_features(
     """
     scale = np.reshape(height, (-1, 1, 1, 1)) if np.ndim(height) else height
     # only the joints the speed sums are filtered (the filter works line by line: the same
-    # values); then sp.speed's steps over them
+    # values)
     filtered = sp.smooth(windows[:, :, PRINCIPAL] / scale, config.dt_s, sigma_s=config.sigma_s)
+    v = window_speed(filtered, config)
+    q, psd = speed_features(v, config)
+    return q, v, psd
+
+
+def window_speed(filtered: np.ndarray, config: WindowConfig) -> np.ndarray:
+    """:func:`~mocap_stream.method.speed.speed`'s steps over filtered principal joints.
+
+    ``filtered`` (..., n_window, n_principal, 3) in body heights; returns (..., n_window - 1) in
+    body heights per second.
+    """
     step = np.diff(filtered, axis=-3)
-    v = np.sqrt(np.sum(step**2, axis=(-2, -1))) / config.dt_s  # (n_windows, n_window - 1)
+    return np.sqrt(np.sum(step**2, axis=(-2, -1))) / config.dt_s
+
+
+def speed_features(v: np.ndarray, config: WindowConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(q_I, q_C) of each window's speed ``v`` (n_windows, n_window - 1), and its PSD.
+
+    Returns q (n_windows, 2), NaN for a window in which nothing moves, and the PSD (n_windows,
+    n_bins), zero for such a window.
+    """
     spectrum = config.spectrum
-    q = np.full((windows.shape[0], 2), np.nan)
+    q = np.full((v.shape[0], 2), np.nan)
     psd = spectrum.psd(v)
     moving = v.max(axis=-1) > 0
     if moving.all():  # the usual case, without copying the spectra
@@ -227,7 +246,7 @@ def window_features(
     elif moving.any():
         q[moving, 0] = intensity(psd[moving], spectrum.freqs_hz, k1=config.k1)
         q[moving, 1] = complexity(psd[moving], spectrum.freqs_hz, k2=config.k2)
-    return q, v, psd
+    return q, psd
 
 
 def first_scored_index(config: WindowConfig) -> int:
