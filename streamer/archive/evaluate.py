@@ -79,7 +79,10 @@ def nearest(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.nda
 
     Returns arrays of shape (n_queries,).
     """
-    distances = np.linalg.norm(queries[:, None] - points[None], axis=-1)
+    # np.linalg.norm's sums, bit for bit, without its (n_queries, n_points, 2) temporaries
+    dx = queries[:, :1] - points[:, 0]
+    dy = queries[:, 1:] - points[:, 1]
+    distances = np.sqrt(dx * dx + dy * dy)  # (n_queries, n_points)
     index = distances.argmin(axis=1)
     return index, distances[np.arange(queries.shape[0]), index]
 

@@ -134,11 +134,11 @@ class StreamBuffer:
         self.capacity = config.n_window + margin
         self._grid_hz, self._n_window, self._n_hop = config.grid_hz, config.n_window, config.n_hop
         self._ring = np.zeros((self.capacity, len(ROLES), 3))
-        # the stream's own filter of the principal joints / H, made once per grid sample: inside a
+        # the stream's own speed (filtered principal joints / H), each step made once: inside a
         # window, away from its ends, the window's filter gives the same values
         self._radius = sp.smooth_radius(config.dt_s, sigma_s=config.sigma_s)
-        self._smooth = np.zeros_like(self._ring[:, PRINCIPAL])
-        self._smoothed_to = 0  # next grid index without its stream-wide filtered value
+        self._speed = np.zeros(self.capacity)  # step k (grid k to k + 1) at slot k % capacity
+        self._speed_to = 0  # the first step not yet made
         self._frames_in = np.zeros(self.capacity, dtype=np.int64)  # frames per grid sample
         self._first_scored = first_scored_index(config)
         self.counts = StreamCounts()
@@ -277,36 +277,34 @@ class StreamBuffer:
 
     def _window_speed(self, j: int, samples: np.ndarray) -> np.ndarray:
         """The speed of the window ending at grid index ``j`` (its ``samples`` (n_window, n_roles,
-        3)), as :func:`~mocap_stream.method.windows.window_features` computes it, to the bit:
-        the stream-wide filter inside, the window's own (mode "nearest") ``radius`` samples from
-        each end, filtered from the ``2 radius`` samples there."""
+        3)), as :func:`~mocap_stream.method.windows.window_features` computes it, to the bit.
+
+        A filtered sample at least ``radius`` from both ends of the window depends on the samples
+        around it only, so the speed between two such samples is the stream's own: each is made
+        once, from the grid samples that came since the last window, and kept. The window's
+        first ``radius`` steps and its last are made from its own ends (mode "nearest"). One
+        filter runs over its first ``2 radius + 1`` samples followed by the new samples (which
+        end at the window's end); the steps across the seam are not used.
+        """
         assert self.height is not None
         config, radius, n_window = self.config, self._radius, self._n_window
-        if radius == 0 or 2 * radius >= n_window:  # no inside: the window's own filter throughout
+        start = j - n_window + 1
+        if n_window <= 2 * radius:  # every sample is near an end: the window's own filter
             filtered = sp.smooth(
                 samples[:, PRINCIPAL] / self.height, config.dt_s, sigma_s=config.sigma_s
             )
             return window_speed(filtered, config)
-        self._smooth_until(j - radius + 1)
-        ends = np.stack([samples[: 2 * radius], samples[-2 * radius :]])[:, :, PRINCIPAL]
-        ends = sp.smooth(ends / self.height, config.dt_s, sigma_s=config.sigma_s)
-        inside = np.arange(j - n_window + 1 + radius, j - radius + 1) % self.capacity
-        filtered = np.concatenate([ends[0, :radius], self._smooth[inside], ends[1, radius:]])
-        return window_speed(filtered, config)
-
-    def _smooth_until(self, stop: int) -> None:
-        """Make the stream-wide filtered values of grid indices up to ``stop`` (exclusive), from
-        the ring's samples (each needs the ``radius`` samples after it, so ``stop + radius <=``
-        the next index to fill). Values next to a gap are wrong and never read: a window that
-        reads one holds all the samples it was made of."""
-        assert self.height is not None
-        config, radius = self.config, self._radius
-        start = max(self._smoothed_to, self._next_j - self.capacity + radius)
-        if stop <= start:
-            return
-        slots = np.arange(start - radius, stop + radius) % self.capacity
+        first_new = max(self._speed_to, start + radius)  # the first stream step not yet made
+        head = samples[: 2 * radius + 1, PRINCIPAL]
+        new = samples[first_new - radius - start :, PRINCIPAL]
         filtered = sp.smooth(
-            self._ring[slots][:, PRINCIPAL] / self.height, config.dt_s, sigma_s=config.sigma_s
+            np.concatenate([head, new]) / self.height, config.dt_s, sigma_s=config.sigma_s
         )
-        self._smooth[slots[radius : len(slots) - radius]] = filtered[radius : len(slots) - radius]
-        self._smoothed_to = stop
+        steps = window_speed(filtered, config)
+        # steps[radius + k + 1 + 2 radius] is the one from grid index first_new + k
+        new_steps = steps[3 * radius + 1 :]
+        made = j - radius - first_new  # stream steps first_new .. j - radius - 1; then the tail's
+        self._speed[np.arange(first_new, j - radius) % self.capacity] = new_steps[:made]
+        self._speed_to = j - radius
+        kept = self._speed[np.arange(start + radius, j - radius) % self.capacity]
+        return np.concatenate([steps[:radius], kept, new_steps[made:]])

@@ -16,11 +16,13 @@ n_roles, 3)``: time is always the third axis from the end.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from mocap_stream.errors import FeatureError
 from mocap_stream.method.skeleton import ANKLES, HEAD, HIP_L, HIP_R, KNEES, NECK, PELVIS, PRINCIPAL
 from scipy.interpolate import make_interp_spline
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import correlate1d, gaussian_filter1d
 
 LEAD_IN_RATIO = 5.0  # a first raw speed sample above this x median is a reference-pose jump
 LEAD_IN_MAX_FRAMES = 5
@@ -192,11 +194,23 @@ def smooth(positions: np.ndarray, dt_s: float, *, sigma_s: float) -> np.ndarray:
             f"{sigma_s=} at {1 / dt_s:g} Hz is {sigma_s / dt_s:g} samples; at most "
             f"{MAX_SIGMA_SAMPLES:g} (lower sigma_s or the rate)"
         )
+    # scipy's gaussian_filter1d(..., mode="nearest", truncate=TRUNCATE), without making its taps
+    # again on every call
     return np.asarray(
-        gaussian_filter1d(
-            positions, sigma=sigma_s / dt_s, axis=-3, mode="nearest", truncate=TRUNCATE
-        )
+        correlate1d(positions, gaussian_taps(sigma_s / dt_s), axis=-3, mode="nearest")
     )
+
+
+@lru_cache(maxsize=16)
+def gaussian_taps(sigma_samples: float) -> np.ndarray:
+    """The taps scipy's ``gaussian_filter1d`` correlates with, ``sigma_samples`` wide (its
+    response to a unit impulse, exact: every other term is a zero), shape (2 radius + 1,)."""
+    radius = int(TRUNCATE * sigma_samples + 0.5)
+    impulse = np.zeros(2 * radius + 1)
+    impulse[radius] = 1.0
+    taps = gaussian_filter1d(impulse, sigma_samples, mode="constant", truncate=TRUNCATE)
+    taps.flags.writeable = False
+    return taps
 
 
 def smooth_radius(dt_s: float, *, sigma_s: float) -> int:
