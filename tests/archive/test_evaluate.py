@@ -69,6 +69,17 @@ def test_zscore_and_nearest() -> None:
     np.testing.assert_allclose(distance, [np.hypot(0.1, 1.0), 1.0])
 
 
+def test_nearest_is_the_norms_argmin_bit_for_bit() -> None:
+    # nearest() sums the squares as np.linalg.norm does: the same distances and the same ties
+    rng = np.random.default_rng(8)
+    points = rng.normal(size=(1000, 2))
+    queries = np.vstack([points[:50], points[:200] + rng.normal(scale=0.01, size=(200, 2))])
+    distances = np.linalg.norm(queries[:, None] - points[None], axis=-1)
+    index, distance = nearest(points, queries)
+    assert np.array_equal(index, distances.argmin(axis=1))
+    assert np.array_equal(distance, distances.min(axis=1))
+
+
 def test_db_index_needs_two_categories() -> None:
     with pytest.raises(ValueError, match="needs >= 2 categories, got 1"):
         davies_bouldin(np.zeros((3, 2)), np.array(["a", "a", "a"]))

@@ -8,9 +8,12 @@ import numpy as np
 import pytest
 from mocap_stream.live.frames import Frame
 from mocap_stream.live.ring import StreamBuffer
+from mocap_stream.method.clips import read_role_positions
 from mocap_stream.method.skeleton import ROLES
 from mocap_stream.method.speed import frame_heights
-from mocap_stream.method.windows import WindowConfig, stream_window_points
+from mocap_stream.method.windows import WindowConfig, stream_window_points, window_features
+
+from conftest import require_shared, shared_clips
 
 # 10 Hz grid, windows of 4 samples ending every sample, height over the first 0.1 s.
 SMALL = WindowConfig(window_s=0.4, hop_s=0.1, grid_hz=10.0, sigma_s=0.0, height_s=0.1)
@@ -140,3 +143,39 @@ def test_a_clock_that_goes_back_beyond_max_gap_or_with_its_counter_is_a_restart(
     assert "clock went back" in (buffer.restart_reason(frame(0.0, 0, 0)) or "")
     assert "counter went back from 101 to 0" in (buffer.restart_reason(frame(10.05, 0, 0)) or "")
     assert buffer.restart_reason(frame(10.2, 0, 0)) is None  # counter reset, clock goes on
+
+
+# the shipped configuration; a window every grid sample; another grid rate and width; no
+# filter; a filter so wide that every sample is near a window's end; one whose ends meet
+SPEED_CONFIGS = [
+    WindowConfig(),
+    WindowConfig(hop_s=1 / 60),
+    WindowConfig(window_s=2.0, grid_hz=120.0, sigma_s=0.05),
+    WindowConfig(sigma_s=0.0),
+    WindowConfig(sigma_s=0.5),  # radius 120 samples, the window 180
+    WindowConfig(sigma_s=0.37),  # radius 89: the window's two ends' filters meet
+]
+
+
+@pytest.mark.slow
+def test_a_due_windows_speed_is_the_window_rule_bit_for_bit_across_gaps() -> None:
+    # The ring keeps the stream's own filtered speed and refilters only a window's ends: each
+    # window's speed must be window_features' on its samples exactly, after gaps too.
+    require_shared()
+    rng = np.random.default_rng(5)
+    n_windows = 0
+    for path in shared_clips()[::12]:
+        clip = read_role_positions(path)
+        n = clip.positions.shape[0]
+        t_s = np.arange(n) * clip.dt_s + rng.uniform(0, 0.3 * clip.dt_s, n)  # jittered
+        kept = np.ones(n, dtype=bool)
+        kept[n // 2 : n // 2 + int(0.4 / clip.dt_s)] = False  # a gap of 0.4 s
+        for config in SPEED_CONFIGS:
+            buffer = StreamBuffer(config)
+            for i in np.flatnonzero(kept):
+                f = Frame("s", t_s[i], 0.0, None, clip.positions[i], clip.pelvis_rotation[i])
+                for window in buffer.push(f)[0]:
+                    _, v, _ = window_features(window.samples[None], window.height, config)
+                    assert np.array_equal(window.speed, v[0]), (path.name, config, window.t_s)
+                    n_windows += 1
+    assert n_windows > 1000

@@ -10,6 +10,7 @@ from mocap_stream.method.bvh import read_bvh
 from mocap_stream.method.features import clip_point
 from mocap_stream.method.kinematics import forward_kinematics
 from mocap_stream.method.skeleton import PELVIS, ROLES, map_roles
+from scipy.ndimage import gaussian_filter1d
 
 from conftest import require_shared, shared_clips
 
@@ -137,6 +138,22 @@ def test_smooth_repeats_the_edge_samples() -> None:
     taken = np.clip(np.arange(30)[:, None] + lag, 0, 29)  # (30, 21) sample indices
     expected = np.einsum("k,nkjc->njc", weights, x[taken])
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+
+
+def test_smooth_is_scipys_gaussian_filter_bit_for_bit_on_real_clips() -> None:
+    # smooth() correlates with gaussian_filter1d's own taps, made once: the same sums exactly
+    require_shared()
+    for path in shared_clips()[::20]:
+        bvh = read_bvh(path)
+        x = forward_kinematics(bvh)[0][:, :16]
+        for sigma_s in (0.025, 0.1):
+            sigma = sigma_s / bvh.frame_time_s
+            expected = gaussian_filter1d(x, sigma, axis=-3, mode="nearest", truncate=4.0)
+            assert np.array_equal(sp.smooth(x, bvh.frame_time_s, sigma_s=sigma_s), expected)
+            assert (
+                sp.gaussian_taps(sigma).size
+                == 2 * sp.smooth_radius(bvh.frame_time_s, sigma_s=sigma_s) + 1
+            )
 
 
 def test_estimate_needs_separate_hips() -> None:
