@@ -75,8 +75,10 @@ from mocap_stream.adapters.suits.axis import AxisDecoder
 from mocap_stream.adapters.suits.mvn import MvnDecoder
 from mocap_stream.adapters.suits.rokoko import RokokoDecoder
 from mocap_stream.archive.format import default_archive_path, load_archive
+from mocap_stream.live import engine as engine_module
 from mocap_stream.live.engine import Engine, Reference
 from mocap_stream.live.results import Result, StreamStatus
+from mocap_stream.live.ring import StreamBuffer
 from mocap_stream.live.sinks import Sink
 from mocap_stream.method.skeleton import LAYOUTS, ROLES
 from mocap_stream.method.windows import window_features
@@ -208,8 +210,21 @@ def send(
     print(n_frames, flush=True)
 
 
+class TimedBuffer(StreamBuffer):
+    """The ring, with the time of its work for each due window (its speed) summed, seconds."""
+
+    pending_s = 0.0  # since the engine's last scoring batch
+
+    def _window_speed(self, j: int, samples: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        speed = super()._window_speed(j, samples)
+        TimedBuffer.pending_s += time.perf_counter() - start
+        return speed
+
+
 class TimedEngine(Engine):
-    """The engine, with each scoring batch timed (seconds, windows in it)."""
+    """The engine, with each scoring batch timed (seconds, windows in it), the ring's work for
+    its windows included (the engine's rings are :class:`TimedBuffer`)."""
 
     batches: list[tuple[float, int]]
 
@@ -218,7 +233,8 @@ class TimedEngine(Engine):
         start = time.perf_counter()
         results = super().score()
         if n:
-            self.batches.append((time.perf_counter() - start, n))
+            self.batches.append((time.perf_counter() - start + TimedBuffer.pending_s, n))
+        TimedBuffer.pending_s = 0.0
         return results
 
 
@@ -422,6 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     with contextlib.suppress(OSError):
         os.sched_setaffinity(0, {0})
+    engine_module.StreamBuffer = TimedBuffer  # type: ignore[attr-defined]  # its rings timed
     archive = load_archive(default_archive_path())
     assert archive.live is not None
     config = archive.live
@@ -451,7 +468,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"load average {os.getloadavg()[0]:.2f}"
     )
     print(
-        f"bare FFT {fft_us:.1f} us; one window alone {single_us:.1f} us "
+        f"bare FFT {fft_us:.1f} us; one window alone (the offline rule) {single_us:.1f} us "
         f"({single_us / fft_us:.1f}x the FFT)"
     )
     print(

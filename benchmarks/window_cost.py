@@ -2,9 +2,11 @@
 
 The demonstration performer at 120 Hz, under the shipped archive's live configuration, is pushed
 frame by frame through a stream's ring (:class:`~mocap_stream.live.ring.StreamBuffer`), and its
-due windows are scored by an engine against the archive's clouds. Each piece is timed right after
-a bare ``numpy.fft.rfft`` of the padded length, so that both see the same load, and the medians
-are printed in microseconds and as ratios to the FFT:
+due windows are scored by an engine against the archive's clouds. Each piece is repeated
+(``--calls``) in turn with a bare ``numpy.fft.rfft`` of the padded length, so that both run warm
+and see the same load; the medians (over windows of the medians over calls) are printed in
+microseconds and as ratios to the FFT. In a running engine other work runs between two windows
+and both cost more (``benchmarks/live.py`` times them there):
 
 - ``window alone``: :func:`~mocap_stream.method.windows.window_features` on one window's samples
   (the offline rule: the whole window filtered);
@@ -14,7 +16,7 @@ are printed in microseconds and as ratios to the FFT:
   ``SCORE_CHUNK``), per window: spectrum, q_I, q_C, the nearest reference point, the result;
 - ``live, all in``: the sum of the two.
 
-    .venv/bin/python benchmarks/window_cost.py [--seconds 60] [--stack 8] [--repeats 3]
+    .venv/bin/python benchmarks/window_cost.py [--seconds 60] [--stack 8] [--repeats 3] [--calls 50]
 """
 
 from __future__ import annotations
@@ -35,36 +37,46 @@ from mocap_stream.method.windows import WindowConfig, window_features
 RATE_HZ = 120.0
 
 
-def fft_then(call: Callable[[], object], n_fft: int, speed: np.ndarray) -> tuple[float, float]:
-    """Seconds of a bare FFT of ``speed`` padded to ``n_fft``, then of ``call``."""
-    start = time.perf_counter()
-    np.fft.rfft(speed, n=n_fft)
-    middle = time.perf_counter()
-    call()
-    return middle - start, time.perf_counter() - middle
+def fft_then(call: Callable[[], object], n_fft: int, calls: int) -> tuple[float, float]:
+    """Median seconds of a bare FFT (a speed signal padded to ``n_fft``) and of ``call``, called
+    in turn ``calls`` times."""
+    speed = np.random.default_rng(0).normal(size=179)
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        np.fft.rfft(speed, n=n_fft)
+        middle = time.perf_counter()
+        call()
+        times.append((middle - start, time.perf_counter() - middle))
+    fft_s, call_s = np.median(times, axis=0)
+    return float(fft_s), float(call_s)
 
 
 class TimedBuffer(StreamBuffer):
     """The ring, with each due window's speed timed after a bare FFT (seconds)."""
 
     times: list[tuple[float, float]]
+    calls: int
 
     def _window_speed(self, j: int, samples: np.ndarray) -> np.ndarray:
-        out: list[np.ndarray] = []
-        speed = np.zeros(self.config.n_window - 1)
-        self.times.append(
-            fft_then(lambda: out.append(super(TimedBuffer, self)._window_speed(j, samples)),
-                     self.config.spectrum.n_fft, speed)
-        )  # fmt: skip
-        return out[0]
+        made_to = self._speed_to  # each call makes the same new steps again
+
+        def again() -> np.ndarray:
+            self._speed_to = made_to
+            return super(TimedBuffer, self)._window_speed(j, samples)
+
+        self.times.append(fft_then(again, self.config.spectrum.n_fft, self.calls))
+        return again()
 
 
-def due_windows(config: WindowConfig, seconds: float) -> tuple[list[DueWindow], TimedBuffer]:
+def due_windows(
+    config: WindowConfig, seconds: float, calls: int
+) -> tuple[list[DueWindow], TimedBuffer]:
     """Every window of ``seconds`` of the demonstration at :data:`RATE_HZ`, and the ring's times."""
     t_s = np.arange(round(seconds * RATE_HZ)) / RATE_HZ
     positions, rotation = demo_frames(t_s)
     buffer = TimedBuffer(config)
-    buffer.times = []
+    buffer.times, buffer.calls = [], calls
     due: list[DueWindow] = []
     for k, t in enumerate(t_s):
         due += buffer.push(Frame("s", float(t), 0.0, k, positions[k], rotation[k]))[0]
@@ -73,11 +85,9 @@ def due_windows(config: WindowConfig, seconds: float) -> tuple[list[DueWindow], 
 
 def measure(config: WindowConfig, reference: Reference, args: argparse.Namespace) -> dict:
     """Median microseconds of each piece and of the FFT beside it."""
-    rng = np.random.default_rng(0)
-    speed = rng.normal(size=config.n_window - 1)
-    n_fft = config.spectrum.n_fft
-    due, buffer = due_windows(config, args.seconds)
-    alone = [fft_then(lambda w=w: window_features(w.samples[None], w.height, config), n_fft, speed)
+    n_fft, calls = config.spectrum.n_fft, args.calls
+    due, buffer = due_windows(config, args.seconds, calls)
+    alone = [fft_then(lambda w=w: window_features(w.samples[None], w.height, config), n_fft, calls)
              for w in due]  # fmt: skip
     engine = Engine(reference)
     health = Health(1.0, RATE_HZ, 0, 0, 0, 0)
@@ -85,8 +95,8 @@ def measure(config: WindowConfig, reference: Reference, args: argparse.Namespace
     engine.streams["s"] = StreamState(None, StreamCounts())
     for start in range(0, len(due) - args.stack + 1, args.stack):
         chunk = [("s", w, health) for w in due[start : start + args.stack]]
-        fft_s, score_s = fft_then(lambda c=chunk: engine._score_chunk(c), n_fft, speed)
-        scored.append((fft_s, score_s / args.stack))
+        fft_s, score_s = fft_then(lambda c=chunk: engine._score_chunk(c), n_fft, calls)
+        scored.append((fft_s, score_s / args.stack))  # each window's share
     pieces = {"window alone": alone, "ring: speed": buffer.times, "engine: score": scored}
     out = {name: np.median(np.array(times), axis=0) * 1e6 for name, times in pieces.items()}
     return out
@@ -96,7 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="of the demonstration")
     parser.add_argument("--stack", type=int, default=SCORE_CHUNK, help="windows scored at once")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="runs, each printed")
+    parser.add_argument("--calls", type=int, default=50, help="of each piece per window")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {0})

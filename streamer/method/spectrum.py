@@ -88,12 +88,23 @@ def complexity(psd: np.ndarray, freqs_hz: np.ndarray, *, k2: float = K2) -> Any:
     of the spectrum's graph, weighted by frequency. Shapes as in :func:`intensity`.
     """
     df_hz = freqs_hz[1] - freqs_hz[0]
-    c1 = (psd[..., 2:] - psd[..., :-2]) / (2.0 * df_hz)
-    c2 = (psd[..., 2:] - 2.0 * psd[..., 1:-1] + psd[..., :-2]) / df_hz**2
-    bend = 1.0 + c1**2
-    curvature = np.abs(c2) / (bend * np.sqrt(bend))  # (1 + c1^2)^(3/2), without a power
+    # c1 = (P[m+1] - P[m-1]) / (2 df), c2 = (P[m+1] - 2 P[m] + P[m-1]) / df^2 and the curvature
+    # |c2| / (bend sqrt(bend)), bend = 1 + c1^2 (no power), each in place: the same sums
+    upper, lower = psd[..., 2:], psd[..., :-2]
+    c1 = upper - lower
+    c1 /= 2.0 * df_hz
+    c2 = upper - 2.0 * psd[..., 1:-1]
+    c2 += lower
+    c2 /= df_hz**2
+    bend = np.square(c1, out=c1)
+    bend += 1.0
+    root = np.sqrt(bend)
+    root *= bend
+    curvature = np.abs(c2, out=c2)
+    curvature /= root
     with np.errstate(over="ignore", invalid="ignore"):  # a huge k2 overflows: said below
-        total = np.sum(curvature * freqs_hz[1:-1] ** k2, axis=-1) * df_hz
+        curvature *= freqs_hz[1:-1] ** k2
+        total = np.sum(curvature, axis=-1) * df_hz
     return _log_positive(total, "complexity")
 
 
