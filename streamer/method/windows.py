@@ -226,8 +226,8 @@ def window_speed(filtered: np.ndarray, config: WindowConfig) -> np.ndarray:
     ``filtered`` (..., n_window, n_principal, 3) in body heights; returns (..., n_window - 1) in
     body heights per second.
     """
-    step = np.diff(filtered, axis=-3)
-    return np.sqrt(np.sum(step**2, axis=(-2, -1))) / config.dt_s
+    step = filtered[..., 1:, :, :] - filtered[..., :-1, :, :]  # np.diff's, without its checks
+    return np.sqrt(np.add.reduce(step**2, axis=(-2, -1))) / config.dt_s
 
 
 def speed_features(v: np.ndarray, config: WindowConfig) -> tuple[np.ndarray, np.ndarray]:
