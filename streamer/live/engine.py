@@ -36,8 +36,8 @@ from mocap_stream.method.windows import WindowConfig, speed_features
 
 QUEUE_EVENTS = 10_000  # between the sources and the engine
 BATCH_EVENTS = 2_000  # events taken per round before the due windows are scored
-# Windows scored as one stack: a stack costs each window the same (about 11x the bare FFT), so
-# the results of windows that end together go out every SCORE_CHUNK windows, not after all.
+# Windows scored as one stack: a stack costs each window about the same as one alone, so the
+# results of windows that end together go out every SCORE_CHUNK windows, not after all.
 SCORE_CHUNK = 8
 # Streams known only from bad input (a frame before its skeleton, say) each keep their counts
 # up to this many; the rest are counted together, so invented stream ids cannot grow memory.
