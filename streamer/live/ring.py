@@ -5,12 +5,15 @@ frame is turned into the pelvis frame (by :func:`pose_frames`, for a whole batch
 once, since that work needs the frame alone), grid samples t0 + j / grid_hz up to its time are
 interpolated between it and the previous frame (the same sums as
 :func:`~mocap_stream.method.windows.grid_samples`), and every window that becomes due is copied
-out for the engine to score. Frames older than the newest are late, repeats are duplicates (both
-counted and dropped), unless :meth:`StreamBuffer.restart_reason` finds that the sender restarted
-(its clock went back more than ``max_gap_s``, or its clock and frame counter both went back): the
-engine then starts the stream again with a reset. A silence longer than ``max_gap_s`` invalidates
-the grid samples inside it, so no window across it is scored. The ring holds ``n_window`` plus a
-margin of samples, whatever the sender does.
+out with its speed for the engine to score. The ring keeps the stream's filtered speed, each
+step made once, so that a window filters only the samples near its ends and those new since the
+last window (the speeds are the window rule's, bit for bit). Frames older than the newest are
+late, repeats are duplicates (both counted and dropped), unless
+:meth:`StreamBuffer.restart_reason` finds that the sender restarted (its clock went back more
+than ``max_gap_s``, or its clock and frame counter both went back): the engine then starts the
+stream again with a reset. A silence longer than ``max_gap_s`` invalidates the grid samples
+inside it, so no window across it is scored. The ring holds ``n_window`` plus a margin of
+samples, whatever the sender does.
 
 Shapes: positions ``(n_roles, 3)``; the ring ``(capacity, n_roles, 3)``; a due window
 ``(n_window, n_roles, 3)``, pelvis-frame positions in the source's length unit.
@@ -284,7 +287,9 @@ class StreamBuffer:
         once, from the grid samples that came since the last window, and kept. The window's
         first ``radius`` steps and its last are made from its own ends (mode "nearest"). One
         filter runs over its first ``2 radius + 1`` samples followed by the new samples (which
-        end at the window's end); the steps across the seam are not used.
+        end at the window's end); the steps across the seam are not used. Every step is made from
+        samples of a window, so none spans a gap; after a gap or a long jump the first window
+        makes all its steps.
         """
         assert self.height is not None
         config, radius, n_window = self.config, self._radius, self._n_window
@@ -301,7 +306,8 @@ class StreamBuffer:
             np.concatenate([head, new]) / self.height, config.dt_s, sigma_s=config.sigma_s
         )
         steps = window_speed(filtered, config)
-        # steps[radius + k + 1 + 2 radius] is the one from grid index first_new + k
+        # past the head's 2 radius + 1 samples and the radius before first_new: steps[3 radius + 1
+        # + k] is the step from grid index first_new + k
         new_steps = steps[3 * radius + 1 :]
         made = j - radius - first_new  # stream steps first_new .. j - radius - 1; then the tail's
         self._speed[np.arange(first_new, j - radius) % self.capacity] = new_steps[:made]
