@@ -5,12 +5,15 @@ frame is turned into the pelvis frame (by :func:`pose_frames`, for a whole batch
 once, since that work needs the frame alone), grid samples t0 + j / grid_hz up to its time are
 interpolated between it and the previous frame (the same sums as
 :func:`~mocap_stream.method.windows.grid_samples`), and every window that becomes due is copied
-out for the engine to score. Frames older than the newest are late, repeats are duplicates (both
-counted and dropped), unless :meth:`StreamBuffer.restart_reason` finds that the sender restarted
-(its clock went back more than ``max_gap_s``, or its clock and frame counter both went back): the
-engine then starts the stream again with a reset. A silence longer than ``max_gap_s`` invalidates
-the grid samples inside it, so no window across it is scored. The ring holds ``n_window`` plus a
-margin of samples, whatever the sender does.
+out with its speed for the engine to score. The ring keeps the stream's filtered speed, each
+step made once, so that a window filters only the samples near its ends and those new since the
+last window (the speeds are the window rule's, bit for bit). Frames older than the newest are
+late, repeats are duplicates (both counted and dropped), unless
+:meth:`StreamBuffer.restart_reason` finds that the sender restarted (its clock went back more
+than ``max_gap_s``, or its clock and frame counter both went back): the engine then starts the
+stream again with a reset. A silence longer than ``max_gap_s`` invalidates the grid samples
+inside it, so no window across it is scored. The ring holds ``n_window`` plus a margin of
+samples, whatever the sender does.
 
 Shapes: positions ``(n_roles, 3)``; the ring ``(capacity, n_roles, 3)``; a due window
 ``(n_window, n_roles, 3)``, pelvis-frame positions in the source's length unit.
@@ -27,8 +30,8 @@ import numpy as np
 from mocap_stream.errors import FeatureError
 from mocap_stream.live.frames import Frame
 from mocap_stream.method import speed as sp
-from mocap_stream.method.skeleton import ROLES
-from mocap_stream.method.windows import WindowConfig, first_scored_index
+from mocap_stream.method.skeleton import PRINCIPAL, ROLES
+from mocap_stream.method.windows import WindowConfig, first_scored_index, window_speed
 
 
 @dataclass
@@ -56,6 +59,9 @@ class DueWindow:
         Its last grid time, sender seconds.
     samples : ndarray, (n_window, n_roles, 3)
         A copy of the ring's samples, pelvis frame, source unit.
+    speed : ndarray, (n_window - 1,)
+        Its speed v, body heights per second: what
+        :func:`~mocap_stream.method.windows.window_features` makes of ``samples``.
     height : float
         The stream's body height H.
     arrival_s : float
@@ -64,6 +70,7 @@ class DueWindow:
 
     t_s: float
     samples: np.ndarray
+    speed: np.ndarray
     height: float
     arrival_s: float
 
@@ -130,6 +137,11 @@ class StreamBuffer:
         self.capacity = config.n_window + margin
         self._grid_hz, self._n_window, self._n_hop = config.grid_hz, config.n_window, config.n_hop
         self._ring = np.zeros((self.capacity, len(ROLES), 3))
+        # the stream's own speed (filtered principal joints / H), each step made once: inside a
+        # window, away from its ends, the window's filter gives the same values
+        self._radius = sp.smooth_radius(config.dt_s, sigma_s=config.sigma_s)
+        self._speed = np.zeros(self.capacity)  # step k (grid k to k + 1) at slot k % capacity
+        self._speed_to = 0  # the first step not yet made
         self._frames_in = np.zeros(self.capacity, dtype=np.int64)  # frames per grid sample
         self._first_scored = first_scored_index(config)
         self.counts = StreamCounts()
@@ -261,5 +273,44 @@ class StreamBuffer:
             slots = np.arange(j - n_window + 1, j + 1) % self.capacity
             assert self.t0_s is not None
             t_s = self.t0_s + j / self.config.grid_hz
-            due.append(DueWindow(t_s, self._ring[slots], self.height, arrival_s))
+            samples = self._ring[slots]
+            speed = self._window_speed(j, samples)
+            due.append(DueWindow(t_s, samples, speed, self.height, arrival_s))
         return due
+
+    def _window_speed(self, j: int, samples: np.ndarray) -> np.ndarray:
+        """The speed of the window ending at grid index ``j`` (its ``samples`` (n_window, n_roles,
+        3)), as :func:`~mocap_stream.method.windows.window_features` computes it, to the bit.
+
+        A filtered sample at least ``radius`` from both ends of the window depends on the samples
+        around it only, so the speed between two such samples is the stream's own: each is made
+        once, from the grid samples that came since the last window, and kept. The window's
+        first ``radius`` steps and its last are made from its own ends (mode "nearest"). One
+        filter runs over its first ``2 radius + 1`` samples followed by the new samples (which
+        end at the window's end); the steps across the seam are not used. Every step is made from
+        samples of a window, so none spans a gap; after a gap or a long jump the first window
+        makes all its steps.
+        """
+        assert self.height is not None
+        config, radius, n_window = self.config, self._radius, self._n_window
+        start = j - n_window + 1
+        if n_window <= 2 * radius:  # every sample is near an end: the window's own filter
+            filtered = sp.smooth(
+                samples[:, PRINCIPAL] / self.height, config.dt_s, sigma_s=config.sigma_s
+            )
+            return window_speed(filtered, config)
+        first_new = max(self._speed_to, start + radius)  # the first stream step not yet made
+        head = samples[: 2 * radius + 1, PRINCIPAL]
+        new = samples[first_new - radius - start :, PRINCIPAL]
+        filtered = sp.smooth(
+            np.concatenate([head, new]) / self.height, config.dt_s, sigma_s=config.sigma_s
+        )
+        steps = window_speed(filtered, config)
+        # past the head's 2 radius + 1 samples and the radius before first_new: steps[3 radius + 1
+        # + k] is the step from grid index first_new + k
+        new_steps = steps[3 * radius + 1 :]
+        made = j - radius - first_new  # stream steps first_new .. j - radius - 1; then the tail's
+        self._speed[np.arange(first_new, j - radius) % self.capacity] = new_steps[:made]
+        self._speed_to = j - radius
+        kept = self._speed[np.arange(start + radius, j - radius) % self.capacity]
+        return np.concatenate([steps[:radius], kept, new_steps[made:]])

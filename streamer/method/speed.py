@@ -16,17 +16,20 @@ n_roles, 3)``: time is always the third axis from the end.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from mocap_stream.errors import FeatureError
 from mocap_stream.method.skeleton import ANKLES, HEAD, HIP_L, HIP_R, KNEES, NECK, PELVIS, PRINCIPAL
 from scipy.interpolate import make_interp_spline
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import correlate1d, gaussian_filter1d
 
 LEAD_IN_RATIO = 5.0  # a first raw speed sample above this x median is a reference-pose jump
 LEAD_IN_MAX_FRAMES = 5
 MAX_SIGMA_SAMPLES = 500.0  # a wider Gaussian (8 sigma = 4000 taps) is a mistake, and slow
 MAX_RATE_HZ = 1e4  # frames or samples closer than 0.1 ms are damage, not motion capture
 SIGMA_S = 0.025  # default standard deviation of the Gaussian jitter filter, seconds
+TRUNCATE = 4.0  # the Gaussian's taps reach this many standard deviations either side
 TRIM_RATIO = 0.75  # whole clips keep the speed between the first and last sample above this x mean
 
 
@@ -191,9 +194,30 @@ def smooth(positions: np.ndarray, dt_s: float, *, sigma_s: float) -> np.ndarray:
             f"{sigma_s=} at {1 / dt_s:g} Hz is {sigma_s / dt_s:g} samples; at most "
             f"{MAX_SIGMA_SAMPLES:g} (lower sigma_s or the rate)"
         )
+    # scipy's gaussian_filter1d(..., mode="nearest", truncate=TRUNCATE), without making its taps
+    # again on every call
     return np.asarray(
-        gaussian_filter1d(positions, sigma=sigma_s / dt_s, axis=-3, mode="nearest", truncate=4.0)
+        correlate1d(positions, gaussian_taps(sigma_s / dt_s), axis=-3, mode="nearest")
     )
+
+
+@lru_cache(maxsize=16)
+def gaussian_taps(sigma_samples: float) -> np.ndarray:
+    """The taps scipy's ``gaussian_filter1d`` correlates with, ``sigma_samples`` wide (its
+    response to a unit impulse, exact: every other term is a zero), shape (2 radius + 1,)."""
+    radius = int(TRUNCATE * sigma_samples + 0.5)
+    impulse = np.zeros(2 * radius + 1)
+    impulse[radius] = 1.0
+    taps = gaussian_filter1d(impulse, sigma_samples, mode="constant", truncate=TRUNCATE)
+    taps.flags.writeable = False
+    return taps
+
+
+def smooth_radius(dt_s: float, *, sigma_s: float) -> int:
+    """Samples either side that :func:`smooth` reads for one output sample (scipy's radius);
+    0 for ``sigma_s`` 0. An output sample at least this far from both ends of the array depends
+    on the samples around it only, not on the array's ends."""
+    return int(TRUNCATE * (sigma_s / dt_s) + 0.5)  # as scipy rounds it
 
 
 def trim_bounds(v: np.ndarray, *, ratio: float = TRIM_RATIO) -> tuple[int, int]:
