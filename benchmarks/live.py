@@ -313,7 +313,7 @@ async def run(reference: Reference, n_streams: int, args: argparse.Namespace) ->
     }
 
 
-SUMMARY_LINE = re.compile(r"^mocap-stream: (\S+): (\d+) frames, (\d+) points[;:] .*dropped (\d+);")
+SUMMARY_LINE = re.compile(r"^mocap-stream: (\S+): (\d+) frames?, (\d+) points?[;:] .*dropped (\d+);")
 
 
 THROUGH = {
@@ -356,12 +356,7 @@ def run_watch(n_streams: int, args: argparse.Namespace) -> dict:
             _, errors = watch.communicate(timeout=60)
         points = [json.loads(line) for line in points_path.read_text().splitlines()]
     latency_ms = [p["latency_ms"] for p in points if p.get("type") == "point"]
-    frames = gaps = 0
-    for line in errors.splitlines():
-        if (match := SUMMARY_LINE.match(line)) and not match.group(1).startswith(url[:6]):
-            frames += int(match.group(2))
-            gaps += int(match.group(4))
-    kernel = sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors))
+    frames, _, gaps, kernel = summary_counts(errors, url)
     sent = int(sent_line.split()[-1]) * n_streams
     return {
         "update_us": [np.nan] * 2,
@@ -372,6 +367,20 @@ def run_watch(n_streams: int, args: argparse.Namespace) -> dict:
         "cpu": cpu / wall,
         "points": len(latency_ms),
     }
+
+
+def summary_counts(errors: str, url: str) -> tuple[int, int, int, int]:
+    """Frames, points and counter gaps summed over the performers' lines of a command's closing
+    summary (``errors``, its stderr; the source's own line, named by ``url``, left out), and the
+    kernel drops it reports."""
+    frames = points = gaps = 0
+    for line in errors.splitlines():
+        if (match := SUMMARY_LINE.match(line)) and not match.group(1).startswith(url[:6]):
+            frames += int(match.group(2))
+            points += int(match.group(3))
+            gaps += int(match.group(4))
+    kernel = sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors))
+    return frames, points, gaps, kernel
 
 
 def run_serve(n_streams: int, args: argparse.Namespace) -> dict:
@@ -409,13 +418,7 @@ def run_serve(n_streams: int, args: argparse.Namespace) -> dict:
     _, errors = serve.communicate(timeout=60)
     seen, _ = page.communicate(timeout=60)
     latency_ms = json.loads(seen)["latency_ms"]
-    frames = gaps = served = 0
-    for line in errors.splitlines():
-        if (match := SUMMARY_LINE.match(line)) and not match.group(1).startswith(url[:6]):
-            frames += int(match.group(2))
-            served += int(match.group(3))
-            gaps += int(match.group(4))
-    kernel = sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors))
+    frames, served, gaps, kernel = summary_counts(errors, url)
     sent = int(sent_line.split()[-1]) * n_streams
     return {
         "update_us": [np.nan] * 2,
