@@ -313,7 +313,9 @@ async def run(reference: Reference, n_streams: int, args: argparse.Namespace) ->
     }
 
 
-SUMMARY_LINE = re.compile(r"^mocap-stream: (\S+): (\d+) frames?, (\d+) points?[;:] .*dropped (\d+);")
+SUMMARY_LINE = re.compile(
+    r"^mocap-stream: (\S+): (\d+) frames?, (\d+) points?[;:] .*dropped (\d+);"
+)
 
 
 THROUGH = {
