@@ -358,31 +358,30 @@ def run_watch(n_streams: int, args: argparse.Namespace) -> dict:
             _, errors = watch.communicate(timeout=60)
         points = [json.loads(line) for line in points_path.read_text().splitlines()]
     latency_ms = [p["latency_ms"] for p in points if p.get("type") == "point"]
-    frames, _, gaps, kernel = summary_counts(errors, url)
-    sent = int(sent_line.split()[-1]) * n_streams
-    return {
-        "update_us": [np.nan] * 2,
-        "latency_ms": np.percentile(latency_ms, [50, 99]) if latency_ms else [np.nan] * 2,
-        "lost": sent - frames,
-        "gaps": gaps,
-        "kernel": kernel,
-        "cpu": cpu / wall,
-        "points": len(latency_ms),
-    }
+    row, _ = command_row(errors, url, int(sent_line.split()[-1]) * n_streams, latency_ms)
+    return row | {"cpu": cpu / wall}
 
 
-def summary_counts(errors: str, url: str) -> tuple[int, int, int, int]:
-    """Frames, points and counter gaps summed over the performers' lines of a command's closing
-    summary (``errors``, its stderr; the source's own line, named by ``url``, left out), and the
-    kernel drops it reports."""
+def command_row(errors: str, url: str, sent: int, latency_ms: list[float]) -> tuple[dict, int]:
+    """A table row (all but the CPU share) of a command run as a subprocess, from the summary it
+    printed when stopped (``errors``, its stderr; the performers' lines summed, the source's own,
+    named by ``url``, left out), the frames ``sent`` and the points' latencies (ms); and the
+    points the summary says the command made."""
     frames = points = gaps = 0
     for line in errors.splitlines():
         if (match := SUMMARY_LINE.match(line)) and not match.group(1).startswith(url[:6]):
             frames += int(match.group(2))
             points += int(match.group(3))
             gaps += int(match.group(4))
-    kernel = sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors))
-    return frames, points, gaps, kernel
+    row = {
+        "update_us": [np.nan] * 2,
+        "latency_ms": np.percentile(latency_ms, [50, 99]) if latency_ms else [np.nan] * 2,
+        "lost": sent - frames,
+        "gaps": gaps,
+        "kernel": sum(int(n) for n in re.findall(r"kernel dropped (\d+)", errors)),
+        "points": len(latency_ms),
+    }
+    return row, points
 
 
 def run_serve(n_streams: int, args: argparse.Namespace) -> dict:
@@ -420,18 +419,8 @@ def run_serve(n_streams: int, args: argparse.Namespace) -> dict:
     _, errors = serve.communicate(timeout=60)
     seen, _ = page.communicate(timeout=60)
     latency_ms = json.loads(seen)["latency_ms"]
-    frames, served, gaps, kernel = summary_counts(errors, url)
-    sent = int(sent_line.split()[-1]) * n_streams
-    return {
-        "update_us": [np.nan] * 2,
-        "latency_ms": np.percentile(latency_ms, [50, 99]) if latency_ms else [np.nan] * 2,
-        "lost": sent - frames,
-        "gaps": gaps,
-        "kernel": kernel,
-        "cpu": cpu / wall,
-        "points": len(latency_ms),
-        "served": served,
-    }
+    row, served = command_row(errors, url, int(sent_line.split()[-1]) * n_streams, latency_ms)
+    return row | {"cpu": cpu / wall, "served": served}
 
 
 def count_points(port: int) -> None:
