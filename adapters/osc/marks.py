@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import cast
 
+from mocap_stream.adapters.decoder import unparsable
 from mocap_stream.adapters.osc.wire import OscMessage, encode_message, iter_messages, parse_packet
 from mocap_stream.errors import DecodeError
 from mocap_stream.live.frames import Event, Invalid, Mark
@@ -78,8 +79,7 @@ class ControlDecoder:
         try:
             packet = parse_packet(datagram)
         except DecodeError as exc:
-            detail = f"{sender}: datagram of {len(datagram)} bytes: {exc}"
-            return [Invalid(self.source, exc.reason, detail)]
+            return [unparsable(self.source, datagram, sender, exc)]
         events: list[Event] = []
         for message in iter_messages(packet):
             where = f"{sender} {message.address}"

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
+from mocap_stream.adapters.decoder import unparsable
 from mocap_stream.adapters.osc.marks import MARK_ADDRESS, decode_mark
 from mocap_stream.adapters.osc.wire import OscMessage, encode_message, iter_messages, parse_packet
 from mocap_stream.errors import DecodeError, SkeletonError
@@ -105,8 +106,7 @@ class NativeDecoder:
         try:
             packet = parse_packet(datagram)
         except DecodeError as exc:
-            detail = f"{sender}: datagram of {len(datagram)} bytes: {exc}"
-            return [Invalid(self.source, exc.reason, detail)]
+            return [unparsable(self.source, datagram, sender, exc)]
         events: list[Event] = []
         for message in iter_messages(packet):
             where = f"{sender} {message.address}"

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
+from mocap_stream.adapters.decoder import unparsable
 from mocap_stream.adapters.osc.marks import MARK_ADDRESS, decode_mark
 from mocap_stream.adapters.osc.wire import (
     IMMEDIATELY,
@@ -100,8 +101,7 @@ class OsceletonDecoder:
         try:
             packet = parse_packet(datagram)
         except DecodeError as exc:
-            detail = f"{sender}: datagram of {len(datagram)} bytes: {exc}"
-            return [Invalid(self.source, exc.reason, detail)]
+            return [unparsable(self.source, datagram, sender, exc)]
         tag = packet.time_tag if isinstance(packet, OscBundle) else IMMEDIATELY
         t_s = tag / (1 << 32) if tag != IMMEDIATELY else arrival_s  # only 1 means "now"
         tally, events = Tally(), []

@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
+from mocap_stream.adapters.decoder import unparsable
 from mocap_stream.adapters.osc.humanoid import BONES, Hierarchy, hierarchy
 from mocap_stream.adapters.osc.marks import MARK_ADDRESS, decode_mark
 from mocap_stream.adapters.osc.native import QUATERNION_NORM_TOLERANCE, quaternion_to_matrix
@@ -232,8 +233,7 @@ class VmcDecoder:
             scanned = scan_bundle(datagram)
         except DecodeError as exc:
             stream = sender if sender in self._senders else self.source
-            detail = f"{sender}: datagram of {len(datagram)} bytes: {exc}"
-            return [Invalid(stream, exc.reason, detail)]
+            return [unparsable(stream, datagram, sender, exc)]
         state = self._senders.get(sender)
         if state is None:
             if len(self._senders) >= MAX_STREAMS:
